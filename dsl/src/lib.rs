@@ -1,1 +1,32 @@
-pub fn _x(){}
+//! Modeling core of riskcone: variables, affine and quadratic expressions, convex constraints,
+//! dynamics, risk statements, and the compiler from a [`Model`] to a [`ConeProgram`]
+//! (Clarabel's standard form plus integer markers and the provenance of every row).
+//!
+//! The mathematics follows `SPEC.md` (Ren, Ahn, Kamgarpour, L-CSS 2023, with its loose spots
+//! fixed).
+#![deny(missing_docs)]
+
+pub mod compile;
+pub mod constraint;
+mod display;
+pub mod dynamics;
+pub mod error;
+pub mod expr;
+mod linalg;
+pub mod model;
+pub mod program;
+pub mod quad;
+mod serde_f64;
+pub mod var;
+
+pub use constraint::{norm2, Constraint, Norm2, Sense};
+pub use dynamics::{Dynamics, Trajectory};
+pub use error::ModelError;
+pub use expr::{AffExpr, VecExpr};
+pub use model::{Model, ObjectiveSense, Statement, StatementBody, StatementId};
+pub use program::{
+    BigMSource, BoundRows, Cone, ConeProgram, CscMatrix, OneHotGroup, RowOrigin, RowTags,
+    StatementInfo, StatementKind,
+};
+pub use quad::QuadExpr;
+pub use var::{ModelId, Var, VarKind, VarVec, VariableInfo};

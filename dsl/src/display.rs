@@ -1,0 +1,145 @@
+//! A readable listing of a [`ConeProgram`]: objective, rows grouped by cone with their
+//! provenance, variables and integers.
+
+use crate::program::{Cone, ConeProgram, RowOrigin};
+use std::fmt::{self, Display, Formatter, Write};
+
+fn term(out: &mut String, first: &mut bool, c: f64, name: &str) {
+    if *first {
+        if c < 0.0 {
+            out.push('-');
+        }
+    } else {
+        out.push_str(if c < 0.0 { " - " } else { " + " });
+    }
+    *first = false;
+    let a = c.abs();
+    if a != 1.0 {
+        let _ = write!(out, "{a} ");
+    }
+    out.push_str(name);
+}
+
+fn origin(p: &ConeProgram, o: &RowOrigin) -> String {
+    let mut s = match p.statements.get(o.statement) {
+        Some(st) => format!("'{}' row {}", st.label, o.index),
+        None => format!("statement #{} row {}", o.statement, o.index),
+    };
+    let t = &o.tags;
+    for (name, v) in [
+        ("obstacle", t.obstacle),
+        ("mode", t.mode),
+        ("step", t.step),
+        ("face", t.face),
+    ] {
+        if let Some(v) = v {
+            let _ = write!(s, ", {name} {v}");
+        }
+    }
+    if let Some((m, src)) = t.big_m {
+        let _ = write!(s, ", M = {m} ({src:?})");
+    }
+    if let Some(r) = &t.role {
+        let _ = write!(s, ", {r}");
+    }
+    s
+}
+
+impl Display for ConeProgram {
+    fn fmt(&self, f: &mut Formatter<'_>) -> fmt::Result {
+        let name = |j: usize| self.variables.get(j).map_or("?", |v| v.name.as_str());
+        let sense = if self.objective_sign < 0.0 {
+            "maximize"
+        } else {
+            "minimize"
+        };
+        writeln!(
+            f,
+            "cone program: {} variables ({} integer), {} rows, {} cones",
+            self.n,
+            self.integers.len(),
+            self.m(),
+            self.cones.len()
+        )?;
+        // Objective in the user's sense.
+        let mut obj = String::new();
+        let mut first = true;
+        for (r, c, v) in self.p.triplets() {
+            let w = self.objective_sign * if r == c { 0.5 * v } else { v };
+            let n = if r == c {
+                format!("{}^2", name(r))
+            } else {
+                format!("{}*{}", name(r), name(c))
+            };
+            term(&mut obj, &mut first, w, &n);
+        }
+        for (j, &c) in self.q.iter().enumerate() {
+            if c != 0.0 {
+                term(&mut obj, &mut first, self.objective_sign * c, name(j));
+            }
+        }
+        let c0 = self.objective_sign * self.objective_constant;
+        if c0 != 0.0 || first {
+            if first {
+                let _ = write!(obj, "{c0}");
+            } else {
+                let _ = write!(obj, " {} {}", if c0 < 0.0 { '-' } else { '+' }, c0.abs());
+            }
+        }
+        writeln!(f, "{sense}  {obj}")?;
+        let rows = self.a.rows();
+        let mut start = 0;
+        for cone in &self.cones {
+            let d = cone.dim();
+            match cone {
+                Cone::Zero(_) => writeln!(f, "zero cone ({d} rows): A_i x == b_i")?,
+                Cone::Nonnegative(_) => writeln!(f, "nonnegative cone ({d} rows): A_i x <= b_i")?,
+                Cone::SecondOrder(_) => writeln!(
+                    f,
+                    "second-order cone ({d} rows): s = b - A x, s_0 >= ||s_1..||, from {}",
+                    origin(self, &self.rows[start])
+                )?,
+            }
+            for r in start..start + d {
+                let mut line = String::new();
+                let mut first = true;
+                for &(j, v) in &rows[r] {
+                    term(&mut line, &mut first, v, name(j));
+                }
+                if first {
+                    line.push('0');
+                }
+                let rel = match cone {
+                    Cone::Zero(_) => "==",
+                    Cone::Nonnegative(_) => "<=",
+                    Cone::SecondOrder(_) => "s_i = b_i - (A x)_i, A x:",
+                };
+                match cone {
+                    Cone::SecondOrder(_) => {
+                        writeln!(f, "  r{r:<5} s_{} = {} - ({line})", r - start, self.b[r])?
+                    }
+                    _ => writeln!(
+                        f,
+                        "  r{r:<5} {line} {rel} {}    [{}]",
+                        self.b[r],
+                        origin(self, &self.rows[r])
+                    )?,
+                }
+            }
+            start += d;
+        }
+        writeln!(f, "variables:")?;
+        for (j, v) in self.variables.iter().enumerate() {
+            writeln!(
+                f,
+                "  x{j:<5} {:<14} {:?} [{}, {}]",
+                v.name, v.kind, v.lower, v.upper
+            )?;
+        }
+        if !self.integers.is_empty() {
+            let names: Vec<&str> = self.integers.iter().map(|&j| name(j)).collect();
+            writeln!(f, "integers: {}", names.join(", "))?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,255 @@
+//! Linear (time-varying) dynamics `x_{t+1} = A_t x_t + B_t u_t` over a horizon.
+//!
+//! ```
+//! use riskcone_dsl::{Model, Dynamics};
+//! use nalgebra::{dmatrix, dvector};
+//! let mut m = Model::new();
+//! // a 1-D double integrator, dt = 1
+//! let dynamics = Dynamics::lti(dmatrix![1.0, 1.0; 0.0, 1.0], dmatrix![0.5; 1.0]).unwrap();
+//! let traj = m.add_dynamics("x", "u", &dynamics, &dvector![0.0, 0.0], 3).unwrap();
+//! m.add(traj.x(3).eq_to(dvector![1.0, 0.0])).unwrap();
+//! m.minimize(traj.inputs().iter().map(|u| u.expr().sum_squares()).sum::<riskcone_dsl::QuadExpr>());
+//! assert_eq!(traj.horizon(), 3);
+//! ```
+
+use crate::error::ModelError;
+use crate::expr::{AffExpr, VecExpr};
+use crate::model::{Model, StatementBody};
+use crate::var::{VarKind, VarVec};
+use nalgebra::{DMatrix, DVector};
+
+/// The matrices of linear dynamics: one pair for time-invariant, one per step for time-varying.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Dynamics {
+    a: Vec<DMatrix<f64>>,
+    b: Vec<DMatrix<f64>>,
+}
+
+impl Dynamics {
+    /// Time-invariant dynamics `x_{t+1} = A x_t + B u_t`.
+    pub fn lti(a: DMatrix<f64>, b: DMatrix<f64>) -> Result<Self, ModelError> {
+        Dynamics::ltv(vec![a], vec![b])
+    }
+
+    /// Time-varying dynamics: `A_t`, `B_t` for `t = 0..T-1` (the horizon must then be `T`).
+    pub fn ltv(a: Vec<DMatrix<f64>>, b: Vec<DMatrix<f64>>) -> Result<Self, ModelError> {
+        if a.is_empty() || a.len() != b.len() {
+            return Err(ModelError::DimensionMismatch {
+                what: "dynamics: number of A_t and B_t matrices".into(),
+                expected: a.len().max(1),
+                found: b.len(),
+            });
+        }
+        let n = a[0].nrows();
+        let m = b[0].ncols();
+        for (t, (at, bt)) in a.iter().zip(&b).enumerate() {
+            if at.nrows() != n || at.ncols() != n {
+                return Err(ModelError::DimensionMismatch {
+                    what: format!("dynamics: A_{t} must be {n} x {n}"),
+                    expected: n,
+                    found: if at.nrows() != n {
+                        at.nrows()
+                    } else {
+                        at.ncols()
+                    },
+                });
+            }
+            if bt.nrows() != n || bt.ncols() != m {
+                return Err(ModelError::DimensionMismatch {
+                    what: format!("dynamics: B_{t} must be {n} x {m}"),
+                    expected: if bt.nrows() != n { n } else { m },
+                    found: if bt.nrows() != n {
+                        bt.nrows()
+                    } else {
+                        bt.ncols()
+                    },
+                });
+            }
+            if at.iter().chain(bt.iter()).any(|v| !v.is_finite()) {
+                return Err(ModelError::NonFinite {
+                    what: format!("dynamics: A_{t} or B_{t}"),
+                });
+            }
+        }
+        Ok(Dynamics { a, b })
+    }
+
+    /// State dimension.
+    pub fn state_dim(&self) -> usize {
+        self.a[0].nrows()
+    }
+
+    /// Input dimension.
+    pub fn input_dim(&self) -> usize {
+        self.b[0].ncols()
+    }
+
+    /// `A_t` (the same matrix at every step for time-invariant dynamics).
+    pub fn a(&self, t: usize) -> &DMatrix<f64> {
+        &self.a[if self.a.len() == 1 { 0 } else { t }]
+    }
+
+    /// `B_t`.
+    pub fn b(&self, t: usize) -> &DMatrix<f64> {
+        &self.b[if self.b.len() == 1 { 0 } else { t }]
+    }
+
+    fn is_time_varying(&self) -> bool {
+        self.a.len() > 1
+    }
+}
+
+/// Handles to the states `x_0..x_T` and inputs `u_0..u_{T-1}` of a trajectory in a model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trajectory {
+    x: Vec<VecExpr>,
+    states: Vec<VarVec>,
+    u: Vec<VarVec>,
+    statement: crate::StatementId,
+}
+
+impl Trajectory {
+    /// The horizon `T`.
+    pub fn horizon(&self) -> usize {
+        self.u.len()
+    }
+
+    /// The state at step `t` in `0..=T` (`x_0` is the given constant).
+    ///
+    /// # Panics
+    /// When `t > T`.
+    pub fn x(&self, t: usize) -> &VecExpr {
+        &self.x[t]
+    }
+
+    /// The input at step `t` in `0..T`.
+    ///
+    /// # Panics
+    /// When `t >= T`.
+    pub fn u(&self, t: usize) -> &VarVec {
+        &self.u[t]
+    }
+
+    /// All states `x_0..=x_T`.
+    pub fn states(&self) -> &[VecExpr] {
+        &self.x
+    }
+
+    /// The state variables of steps `1..=T` (entry `t - 1` is step `t`).
+    pub fn state_vars(&self) -> &[VarVec] {
+        &self.states
+    }
+
+    /// All inputs `u_0..u_{T-1}`.
+    pub fn inputs(&self) -> &[VarVec] {
+        &self.u
+    }
+
+    /// The statement that holds the dynamics equalities.
+    pub fn statement(&self) -> crate::StatementId {
+        self.statement
+    }
+}
+
+impl Model {
+    /// Add dynamics over `horizon` steps from the given `x0`: creates the state variables
+    /// `state_name[t]` (t = 1..=T) and inputs `input_name[t]` (t = 0..T-1) and the equalities
+    /// tying them, and returns their handles.
+    pub fn add_dynamics(
+        &mut self,
+        state_name: &str,
+        input_name: &str,
+        dynamics: &Dynamics,
+        x0: &DVector<f64>,
+        horizon: usize,
+    ) -> Result<Trajectory, ModelError> {
+        if horizon == 0 {
+            return Err(ModelError::EmptyHorizon {
+                name: state_name.into(),
+            });
+        }
+        if dynamics.is_time_varying() && dynamics.a.len() != horizon {
+            return Err(ModelError::DimensionMismatch {
+                what: format!("dynamics '{state_name}': number of time-varying A_t vs horizon"),
+                expected: horizon,
+                found: dynamics.a.len(),
+            });
+        }
+        let n = dynamics.state_dim();
+        if x0.len() != n {
+            return Err(ModelError::DimensionMismatch {
+                what: format!("dynamics '{state_name}': initial state x_0"),
+                expected: n,
+                found: x0.len(),
+            });
+        }
+        if x0.iter().any(|v| !v.is_finite()) {
+            return Err(ModelError::NonFinite {
+                what: format!("dynamics '{state_name}': initial state x_0"),
+            });
+        }
+        let free = |k: usize| DVector::from_element(k, f64::INFINITY);
+        let mut u = Vec::with_capacity(horizon);
+        let mut states = Vec::with_capacity(horizon);
+        // One name each for the whole state and input families, so a clash is caught once.
+        self.claim_name(state_name)?;
+        self.claim_name(input_name)?;
+        for t in 0..horizon {
+            let m = dynamics.input_dim();
+            u.push(self.unchecked_vector(&format!("{input_name}[{t}]"), &free(m)));
+            states.push(self.unchecked_vector(&format!("{state_name}[{}]", t + 1), &free(n)));
+        }
+        let mut x = vec![VecExpr::constant(x0)];
+        x.extend(states.iter().map(VecExpr::from));
+        let steps: Vec<Vec<AffExpr>> = (0..horizon)
+            .map(|t| {
+                let next = &x[t + 1] - (dynamics.a(t) * &x[t] + dynamics.b(t) * &u[t]);
+                next.0
+            })
+            .collect();
+        let statement = self.add_statement(
+            format!("dynamics '{state_name}'"),
+            StatementBody::Dynamics { steps },
+        )?;
+        Ok(Trajectory {
+            x,
+            states,
+            u,
+            statement,
+        })
+    }
+
+    fn unchecked_vector(&mut self, name: &str, inf: &DVector<f64>) -> VarVec {
+        VarVec(
+            (0..inf.len())
+                .map(|i| {
+                    self.push_var(format!("{name}[{i}]"), VarKind::Continuous, -inf[i], inf[i])
+                })
+                .collect(),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{dmatrix, dvector};
+
+    #[test]
+    fn bad_dynamics_are_errors() {
+        assert!(Dynamics::lti(dmatrix![1.0, 0.0], dmatrix![1.0]).is_err());
+        assert!(Dynamics::lti(dmatrix![1.0], dmatrix![f64::NAN]).is_err());
+        let d = Dynamics::lti(dmatrix![1.0], dmatrix![1.0]).unwrap();
+        let mut m = Model::new();
+        assert!(matches!(
+            m.add_dynamics("x", "u", &d, &dvector![0.0], 0),
+            Err(ModelError::EmptyHorizon { .. })
+        ));
+        assert!(m
+            .add_dynamics("x", "u", &d, &dvector![0.0, 1.0], 2)
+            .is_err());
+        let ltv = Dynamics::ltv(vec![dmatrix![1.0]; 3], vec![dmatrix![1.0]; 3]).unwrap();
+        assert!(m.add_dynamics("y", "v", &ltv, &dvector![0.0], 2).is_err());
+        assert!(m.add_dynamics("z", "w", &ltv, &dvector![0.0], 3).is_ok());
+    }
+}

@@ -1,0 +1,104 @@
+//! The error type of model building and compilation.
+
+use thiserror::Error;
+
+/// What can go wrong when a model is built or compiled. Each variant names the statement or
+/// datum at fault.
+#[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum ModelError {
+    /// A NaN or infinite number where a finite one is needed.
+    #[error("{what}: contains NaN or infinite values")]
+    NonFinite {
+        /// The offending statement or datum.
+        what: String,
+    },
+    /// Sizes that do not fit together.
+    #[error("{what}: dimension mismatch (expected {expected}, found {found})")]
+    DimensionMismatch {
+        /// The offending statement or datum.
+        what: String,
+        /// The size that fits.
+        expected: usize,
+        /// The size given.
+        found: usize,
+    },
+    /// A matrix that must be symmetric is not.
+    #[error("{what}: matrix is not symmetric (largest asymmetry {asymmetry:e})")]
+    NotSymmetric {
+        /// The offending matrix.
+        what: String,
+        /// `max |P - P^T|`.
+        asymmetry: f64,
+    },
+    /// A matrix that must be positive semidefinite is not (beyond round-off).
+    #[error(
+        "{what}: matrix is not positive semidefinite (smallest eigenvalue {min_eigenvalue:e})"
+    )]
+    NotPsd {
+        /// The offending matrix.
+        what: String,
+        /// Its smallest eigenvalue.
+        min_eigenvalue: f64,
+    },
+    /// An objective or constraint that is not convex in the direction asked.
+    #[error("{what}: not convex ({why})")]
+    NotConvex {
+        /// The offending statement.
+        what: String,
+        /// Why.
+        why: String,
+    },
+    /// A horizon of zero steps.
+    #[error("dynamics '{name}': the horizon must have at least one step")]
+    EmptyHorizon {
+        /// The dynamics' name.
+        name: String,
+    },
+    /// A variable handle that belongs to another model.
+    #[error("{what}: uses variable #{index} of another model")]
+    ForeignVariable {
+        /// The offending statement.
+        what: String,
+        /// The handle's index.
+        index: usize,
+    },
+    /// Bounds with lower > upper, or NaN bounds.
+    #[error("variable '{name}': invalid bounds [{lower}, {upper}]")]
+    InvalidBounds {
+        /// The variable.
+        name: String,
+        /// Lower bound given.
+        lower: f64,
+        /// Upper bound given.
+        upper: f64,
+    },
+    /// A general-integer variable without finite bounds (branch and bound needs them).
+    #[error("integer variable '{name}' needs finite bounds: give them with add_integer(name, lower, upper)")]
+    UnboundedInteger {
+        /// The variable.
+        name: String,
+    },
+    /// A name used twice.
+    #[error("the name '{name}' is already used in this model")]
+    DuplicateName {
+        /// The name.
+        name: String,
+    },
+    /// A problem with risk data (eps, beta, samples, covariances...).
+    #[error("{what}: {why}")]
+    InvalidRisk {
+        /// The offending statement.
+        what: String,
+        /// What is wrong and how to fix it.
+        why: String,
+    },
+    /// No valid Big-M for a disjunction row: neither a user M nor a provable bound.
+    #[error("{row}: no Big-M available: give one with .big_m(M), or bound the variables it uses ({why})")]
+    NoBigM {
+        /// The row (statement, obstacle, mode, step, face).
+        row: String,
+        /// Which bound could not be proven.
+        why: String,
+    },
+}

@@ -1,0 +1,374 @@
+//! The cone-program IR: Clarabel's standard form plus integer markers and provenance.
+//!
+//! ```text
+//! minimize    sign * ( 1/2 x'Px + q'x + c )
+//! subject to  A x + s = b,   s in K = K_1 x ... x K_p,   x_i integer for i in `integers`
+//! ```
+//!
+//! `P` is stored upper triangular, `A` in compressed sparse columns, and every row of `A` keeps
+//! the model statement that produced it ([`RowOrigin`]).
+
+use crate::var::{VarKind, VariableInfo};
+use serde::{Deserialize, Serialize};
+
+/// A sparse matrix in compressed sparse column form (Clarabel's layout).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CscMatrix {
+    /// Number of rows.
+    pub m: usize,
+    /// Number of columns.
+    pub n: usize,
+    /// Column pointers, length `n + 1`.
+    pub colptr: Vec<usize>,
+    /// Row index of each stored entry.
+    pub rowval: Vec<usize>,
+    /// Value of each stored entry.
+    pub nzval: Vec<f64>,
+}
+
+impl CscMatrix {
+    /// The `m x n` zero matrix.
+    pub fn zeros(m: usize, n: usize) -> Self {
+        CscMatrix {
+            m,
+            n,
+            colptr: vec![0; n + 1],
+            rowval: Vec::new(),
+            nzval: Vec::new(),
+        }
+    }
+
+    /// Build from `(row, col, value)` triplets; duplicates are summed, explicit zeros dropped,
+    /// rows sorted within each column.
+    ///
+    /// # Panics
+    /// When a triplet lies outside `m x n` (an internal invariant of the compiler).
+    pub fn from_triplets(m: usize, n: usize, mut triplets: Vec<(usize, usize, f64)>) -> Self {
+        triplets.sort_by(|a, b| (a.1, a.0).cmp(&(b.1, b.0)));
+        let mut colptr = vec![0usize; n + 1];
+        let mut rowval = Vec::with_capacity(triplets.len());
+        let mut nzval: Vec<f64> = Vec::with_capacity(triplets.len());
+        let mut last: Option<(usize, usize)> = None;
+        for (r, c, v) in triplets {
+            assert!(r < m && c < n, "triplet ({r}, {c}) outside {m} x {n}");
+            if last == Some((r, c)) {
+                if let Some(x) = nzval.last_mut() {
+                    *x += v;
+                }
+                continue;
+            }
+            last = Some((r, c));
+            rowval.push(r);
+            nzval.push(v);
+            colptr[c + 1] += 1;
+        }
+        for c in 0..n {
+            colptr[c + 1] += colptr[c];
+        }
+        let mut out = CscMatrix {
+            m,
+            n,
+            colptr,
+            rowval,
+            nzval,
+        };
+        out.drop_zeros();
+        out
+    }
+
+    fn drop_zeros(&mut self) {
+        let mut colptr = vec![0usize; self.n + 1];
+        let mut k = 0;
+        for c in 0..self.n {
+            for idx in self.colptr[c]..self.colptr[c + 1] {
+                if self.nzval[idx] != 0.0 {
+                    self.rowval[k] = self.rowval[idx];
+                    self.nzval[k] = self.nzval[idx];
+                    k += 1;
+                }
+            }
+            colptr[c + 1] = k;
+        }
+        self.rowval.truncate(k);
+        self.nzval.truncate(k);
+        self.colptr = colptr;
+    }
+
+    /// Number of stored entries.
+    pub fn nnz(&self) -> usize {
+        self.nzval.len()
+    }
+
+    /// Iterate over `(row, col, value)`.
+    pub fn triplets(&self) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
+        (0..self.n).flat_map(move |c| {
+            (self.colptr[c]..self.colptr[c + 1]).map(move |k| (self.rowval[k], c, self.nzval[k]))
+        })
+    }
+
+    /// `y = self * x`.
+    pub fn mul_vec(&self, x: &[f64]) -> Vec<f64> {
+        let mut y = vec![0.0; self.m];
+        for (r, c, v) in self.triplets() {
+            y[r] += v * x[c];
+        }
+        y
+    }
+
+    /// The rows as lists of `(col, value)`, for row-wise reading.
+    pub fn rows(&self) -> Vec<Vec<(usize, f64)>> {
+        let mut rows = vec![Vec::new(); self.m];
+        for (r, c, v) in self.triplets() {
+            rows[r].push((c, v));
+        }
+        rows
+    }
+
+    /// Structural checks: pointer monotonicity, lengths, sorted in-range rows, finite values.
+    pub fn check(&self) -> Result<(), String> {
+        if self.colptr.len() != self.n + 1 || self.colptr.first() != Some(&0) {
+            return Err("colptr must have n + 1 entries starting at 0".into());
+        }
+        if self.colptr.windows(2).any(|w| w[0] > w[1]) {
+            return Err("colptr must be non-decreasing".into());
+        }
+        if self.colptr[self.n] != self.rowval.len() || self.rowval.len() != self.nzval.len() {
+            return Err("colptr[n], rowval and nzval lengths disagree".into());
+        }
+        for c in 0..self.n {
+            let rows = &self.rowval[self.colptr[c]..self.colptr[c + 1]];
+            if rows.iter().any(|&r| r >= self.m) || rows.windows(2).any(|w| w[0] >= w[1]) {
+                return Err(format!(
+                    "column {c}: row indices out of range or not increasing"
+                ));
+            }
+        }
+        if self.nzval.iter().any(|v| !v.is_finite()) {
+            return Err("non-finite entry".into());
+        }
+        Ok(())
+    }
+}
+
+/// One cone of the product `K`, in the order its rows appear.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Cone {
+    /// `s = 0` (equalities), of the given dimension.
+    Zero(usize),
+    /// `s >= 0` (inequalities), of the given dimension.
+    Nonnegative(usize),
+    /// `s_0 >= ||s_{1..}||_2`, of the given dimension (at least 1).
+    SecondOrder(usize),
+}
+
+impl Cone {
+    /// Number of rows of this cone.
+    pub fn dim(&self) -> usize {
+        match *self {
+            Cone::Zero(d) | Cone::Nonnegative(d) | Cone::SecondOrder(d) => d,
+        }
+    }
+}
+
+/// What kind of model statement a row comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum StatementKind {
+    /// A convex constraint written by the user.
+    Constraint,
+    /// Dynamics equalities.
+    Dynamics,
+    /// A variable's bound.
+    VariableBound,
+    /// A single chance or CVaR constraint.
+    Risk,
+    /// An `avoid` statement (uncertain polytope, Big-M disjunction).
+    Avoid,
+}
+
+/// A model statement, as listed in the program.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StatementInfo {
+    /// The statement's label.
+    pub label: String,
+    /// Its kind.
+    pub kind: StatementKind,
+}
+
+/// Where a Big-M constant came from.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum BigMSource {
+    /// Given by the user.
+    User,
+    /// Derived from bounds the compiler proved (variable bounds through the dynamics).
+    Derived,
+    /// The smaller of the two: derived bound tighter than the user's value.
+    DerivedTighterThanUser,
+}
+
+/// Indices that locate a row within a statement: step, obstacle, mode, face, and Big-M data.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RowTags {
+    /// Time step.
+    pub step: Option<usize>,
+    /// Obstacle index.
+    pub obstacle: Option<usize>,
+    /// Mode index.
+    pub mode: Option<usize>,
+    /// Face index.
+    pub face: Option<usize>,
+    /// The Big-M constant of this row and where it came from.
+    pub big_m: Option<(f64, BigMSource)>,
+    /// A short role, e.g. `"cone head"`, `"one-hot"`, `"x <= ub"`.
+    pub role: Option<String>,
+}
+
+/// The model statement a row of `A` came from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RowOrigin {
+    /// Index into [`ConeProgram::statements`].
+    pub statement: usize,
+    /// Row number within that statement.
+    pub index: usize,
+    /// Step, obstacle, mode, face and Big-M of the row.
+    pub tags: RowTags,
+}
+
+/// The rows of `A` that hold a variable's lower and upper bound (`-x <= -l`, `x <= u`).
+///
+/// Branch and bound changes only `b` at these rows, so the factorisation pattern is kept.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BoundRows {
+    /// Row of `-x_i + s = -l`.
+    pub lower: Option<usize>,
+    /// Row of `x_i + s = u`.
+    pub upper: Option<usize>,
+}
+
+/// A set of binaries of which exactly one is 1 (the faces of one obstacle, mode and step).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OneHotGroup {
+    /// The binary variables' columns, in face order.
+    pub vars: Vec<usize>,
+    /// Time step of the group.
+    pub step: Option<usize>,
+    /// Obstacle.
+    pub obstacle: Option<usize>,
+    /// Mode.
+    pub mode: Option<usize>,
+    /// For each binary, the rows it switches (its Big-M rows).
+    pub rows: Vec<Vec<usize>>,
+}
+
+/// A compiled program in Clarabel's standard form plus integer markers and provenance.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ConeProgram {
+    /// Number of variables.
+    pub n: usize,
+    /// Upper triangle of `P` (`n x n`).
+    pub p: CscMatrix,
+    /// Linear objective `q`.
+    pub q: Vec<f64>,
+    /// Constant added to the objective.
+    pub objective_constant: f64,
+    /// `+1` for a minimisation; `-1` when the user maximised (the stored data is the
+    /// minimisation of the negated objective, and the user's value is `sign * value`).
+    pub objective_sign: f64,
+    /// Constraint matrix (`m x n`).
+    pub a: CscMatrix,
+    /// Right-hand side (`m`).
+    pub b: Vec<f64>,
+    /// The cones, in row order.
+    pub cones: Vec<Cone>,
+    /// Name, kind and bounds of every variable.
+    pub variables: Vec<VariableInfo>,
+    /// Columns of integer (binary or general) variables, increasing.
+    pub integers: Vec<usize>,
+    /// Bound rows per variable (same length as `variables`).
+    pub bound_rows: Vec<BoundRows>,
+    /// One-hot groups the compiler made (branch and bound may branch on a whole group).
+    pub groups: Vec<OneHotGroup>,
+    /// The model's statements.
+    pub statements: Vec<StatementInfo>,
+    /// Provenance of every row (same length as `b`).
+    pub rows: Vec<RowOrigin>,
+}
+
+impl ConeProgram {
+    /// Number of rows `m`.
+    pub fn m(&self) -> usize {
+        self.b.len()
+    }
+
+    /// Number of binary variables.
+    pub fn num_binaries(&self) -> usize {
+        self.variables
+            .iter()
+            .filter(|v| v.kind == VarKind::Binary)
+            .count()
+    }
+
+    /// True when some variable is integer.
+    pub fn has_integers(&self) -> bool {
+        !self.integers.is_empty()
+    }
+
+    /// The user's objective value at `x` (`sign * (1/2 x'Px + q'x + c)`, with `P` symmetric
+    /// from its upper triangle).
+    pub fn objective_value(&self, x: &[f64]) -> f64 {
+        let mut quad = 0.0;
+        for (r, c, v) in self.p.triplets() {
+            let w = if r == c { 0.5 } else { 1.0 };
+            quad += w * v * x[r] * x[c];
+        }
+        let lin: f64 = self.q.iter().zip(x).map(|(a, b)| a * b).sum();
+        self.objective_sign * (quad + lin + self.objective_constant)
+    }
+
+    /// The largest violation of `A x + s = b, s in K` at `x` (0 when feasible), with integrality
+    /// ignored.
+    pub fn max_violation(&self, x: &[f64]) -> f64 {
+        let ax = self.a.mul_vec(x);
+        let s: Vec<f64> = self.b.iter().zip(&ax).map(|(b, a)| b - a).collect();
+        let mut worst = 0.0f64;
+        let mut start = 0;
+        for cone in &self.cones {
+            let block = &s[start..start + cone.dim()];
+            let v = match cone {
+                Cone::Zero(_) => block.iter().fold(0.0f64, |m, v| m.max(v.abs())),
+                Cone::Nonnegative(_) => block.iter().fold(0.0f64, |m, v| m.max(-v)),
+                Cone::SecondOrder(_) => {
+                    let tail = block[1..].iter().map(|v| v * v).sum::<f64>().sqrt();
+                    (tail - block[0]).max(0.0)
+                }
+            };
+            worst = worst.max(v);
+            start += cone.dim();
+        }
+        worst
+    }
+
+    /// Structural validity: sizes agree, cones cover the rows, matrices well formed.
+    pub fn check(&self) -> Result<(), String> {
+        self.a.check().map_err(|e| format!("A: {e}"))?;
+        self.p.check().map_err(|e| format!("P: {e}"))?;
+        if self.a.n != self.n || self.p.n != self.n || self.p.m != self.n {
+            return Err("A and P must have n columns, P n rows".into());
+        }
+        if self.q.len() != self.n || self.variables.len() != self.n {
+            return Err("q and variables must have n entries".into());
+        }
+        if self.a.m != self.b.len() || self.rows.len() != self.b.len() {
+            return Err("A, b and rows must have m rows".into());
+        }
+        if self.cones.iter().map(Cone::dim).sum::<usize>() != self.b.len() {
+            return Err("cone dimensions must add up to m".into());
+        }
+        if self.b.iter().chain(&self.q).any(|v| !v.is_finite()) {
+            return Err("b and q must be finite".into());
+        }
+        if self.p.triplets().any(|(r, c, _)| r > c) {
+            return Err("P must be upper triangular".into());
+        }
+        Ok(())
+    }
+}
