@@ -1,1 +1,16 @@
-pub fn _x() {}
+//! Solver backends of riskcone: the [`Solver`] trait, the [`Clarabel`] backend for continuous
+//! cone programs, and (in `bnb`) branch and bound for mixed-integer SOCPs.
+//!
+//! Every backend takes a [`ConeProgram`](riskcone_dsl::ConeProgram) and [`SolveOptions`] and
+//! returns a [`Solution`], so swapping backends is one line.
+#![deny(missing_docs)]
+
+pub mod clarabel_backend;
+pub mod error;
+pub mod solution;
+pub mod solver;
+
+pub use clarabel_backend::Clarabel;
+pub use error::SolverError;
+pub use solution::{Solution, SolveStats, Status};
+pub use solver::{Capabilities, SolveOptions, Solver};

@@ -1,0 +1,118 @@
+//! What a solve returns: status, objective, bound, primal point and statistics.
+
+use riskcone_dsl::{AffExpr, Var, VecExpr};
+use serde::{Deserialize, Serialize};
+
+/// The outcome of a solve.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Optimal within the tolerances (for branch and bound: within the gaps).
+    Optimal,
+    /// No feasible point exists.
+    Infeasible,
+    /// The objective is unbounded.
+    Unbounded,
+    /// The time limit was hit; `x` holds the best point found, if any.
+    TimeLimit,
+    /// The node limit was hit; `x` holds the best point found, if any.
+    NodeLimit,
+    /// The solver failed numerically.
+    NumericalError,
+}
+
+impl Status {
+    /// The status as the command line prints it (`optimal`, `time_limit`, ...).
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Status::Optimal => "optimal",
+            Status::Infeasible => "infeasible",
+            Status::Unbounded => "unbounded",
+            Status::TimeLimit => "time_limit",
+            Status::NodeLimit => "node_limit",
+            Status::NumericalError => "numerical_error",
+        }
+    }
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Statistics of a solve.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SolveStats {
+    /// Wall-clock seconds.
+    pub solve_time_s: f64,
+    /// Interior-point iterations (summed over nodes for branch and bound).
+    pub iterations: u64,
+    /// Branch-and-bound nodes solved (1 for a continuous solve).
+    pub nodes: u64,
+    /// The conic solver stopped at reduced accuracy somewhere.
+    pub reduced_accuracy: bool,
+}
+
+/// The result of a solve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Solution {
+    /// How it ended.
+    pub status: Status,
+    /// The objective at `x`, in the user's sense (None when there is no point).
+    pub objective: Option<f64>,
+    /// The best proven bound on the optimum (for a continuous solve, the objective itself).
+    pub bound: Option<f64>,
+    /// Relative gap `|objective - bound| / max(|objective|, 1e-10)`, CPLEX's definition (None when
+    /// either is missing).
+    pub gap: Option<f64>,
+    /// The primal point, one value per column (empty when there is none).
+    pub x: Vec<f64>,
+    /// Statistics.
+    pub stats: SolveStats,
+}
+
+impl Solution {
+    /// A solution without a point (infeasible, unbounded, failed).
+    pub fn without_point(status: Status, stats: SolveStats) -> Self {
+        Solution {
+            status,
+            objective: None,
+            bound: None,
+            gap: None,
+            x: Vec::new(),
+            stats,
+        }
+    }
+
+    /// True when a point is available.
+    pub fn has_point(&self) -> bool {
+        !self.x.is_empty()
+    }
+
+    /// The value of a variable (NaN when there is no point).
+    pub fn value(&self, v: Var) -> f64 {
+        self.x.get(v.index()).copied().unwrap_or(f64::NAN)
+    }
+
+    /// The value of an affine expression (NaN when there is no point).
+    pub fn eval(&self, e: &AffExpr) -> f64 {
+        if self.x.is_empty() {
+            return f64::NAN;
+        }
+        e.eval(&self.x)
+    }
+
+    /// The value of a vector expression, e.g. a state `traj.x(t)`.
+    pub fn eval_vec(&self, e: &VecExpr) -> nalgebra::DVector<f64> {
+        if self.x.is_empty() {
+            return nalgebra::DVector::from_element(e.len(), f64::NAN);
+        }
+        e.eval(&self.x)
+    }
+}
+
+/// `|objective - bound| / max(1, |objective|)`.
+pub fn relative_gap(objective: f64, bound: f64) -> f64 {
+    (objective - bound).abs() / objective.abs().max(1.0)
+}
