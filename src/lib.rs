@@ -1,1 +1,28 @@
+//! riskcone: a modeling DSL for chance-constrained trajectory planning with Gaussian and
+//! Gaussian-mixture uncertainty, compiled to mixed-integer second-order cone programs.
+//!
+//! This facade re-exports the modeling core ([`dsl`]) and the solver backends
+//! ([`backends`]); `use riskcone::prelude::*` brings the everyday names into scope.
+//!
+//! ```
+//! use riskcone::prelude::*;
+//! let mut m = Model::new();
+//! let x = m.add_vector("x", 2).unwrap();
+//! m.add(x.expr().sum().eq_to(1.0)).unwrap();
+//! m.minimize(x.expr().sum_squares());
+//! let sol = Clarabel.solve(&m.compile().unwrap(), &SolveOptions::default()).unwrap();
+//! assert!((sol.value(x[0]) - 0.5).abs() < 1e-6);
+//! ```
+#![deny(missing_docs)]
 
+pub use riskcone_backends as backends;
+pub use riskcone_dsl as dsl;
+
+/// The names most programs need.
+pub mod prelude {
+    pub use riskcone_backends::{Clarabel, Solution, SolveOptions, Solver, Status};
+    pub use riskcone_dsl::{
+        norm2, AffExpr, Cone, ConeProgram, Constraint, Dynamics, Model, ModelError, QuadExpr,
+        Trajectory, Var, VarVec, VecExpr,
+    };
+}

@@ -160,6 +160,34 @@ impl Sub<QuadExpr> for AffExpr {
     }
 }
 
+impl Add<QuadExpr> for f64 {
+    type Output = QuadExpr;
+    fn add(self, rhs: QuadExpr) -> QuadExpr {
+        rhs + self
+    }
+}
+
+impl Sub<QuadExpr> for f64 {
+    type Output = QuadExpr;
+    fn sub(self, rhs: QuadExpr) -> QuadExpr {
+        QuadExpr::from(self) - rhs
+    }
+}
+
+impl Add<QuadExpr> for Var {
+    type Output = QuadExpr;
+    fn add(self, rhs: QuadExpr) -> QuadExpr {
+        rhs + self
+    }
+}
+
+impl Sub<QuadExpr> for Var {
+    type Output = QuadExpr;
+    fn sub(self, rhs: QuadExpr) -> QuadExpr {
+        QuadExpr::from(self) - rhs
+    }
+}
+
 impl Neg for QuadExpr {
     type Output = QuadExpr;
     fn neg(self) -> QuadExpr {
