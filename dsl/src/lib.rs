@@ -16,7 +16,9 @@ mod linalg;
 pub mod model;
 pub mod program;
 pub mod quad;
+pub mod risk;
 mod serde_f64;
+pub mod uncertainty;
 pub mod var;
 
 pub use constraint::{norm2, Constraint, Norm2, Sense};
