@@ -15,6 +15,8 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod cli;
+
 pub use riskcone_backends as backends;
 pub use riskcone_dsl as dsl;
 

@@ -1,0 +1,54 @@
+//! `riskcone bounds` end to end: JSON keys and values, and the errors for undefined input.
+//! Reference values: scipy.stats 1.17 (f.ppf, chi2.ppf, norm.ppf/pdf) for N = 1751,
+//! beta = 1e-3 split, eps = 0.05, dim = 3.
+
+use std::process::Command;
+
+fn riskcone(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_riskcone"))
+        .args(args)
+        .output()
+        .expect("runs")
+}
+
+#[test]
+fn bounds_json_matches_scipy() {
+    let out = riskcone(&[
+        "bounds", "--n", "1751", "--beta", "1e-3", "--eps", "0.05", "--json",
+    ]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let expect = [
+        ("gamma_chance", 1.6448536269514722),
+        ("gamma_cvar", 2.0627128075074275),
+        ("r1", 0.08333834921742289),
+        ("r2", 0.12797617383377036),
+        ("c1", 0.10092514960032352),
+        ("c2", 0.08333834921742289),
+    ];
+    for (k, x) in expect {
+        let got = v[k].as_f64().unwrap_or_else(|| panic!("key {k}"));
+        assert!((got - x).abs() <= 1e-8 * x.abs(), "{k}: {got} vs {x}");
+    }
+}
+
+#[test]
+fn undefined_input_exits_non_zero_with_the_reason() {
+    for (args, needle) in [
+        (vec!["bounds", "--n", "1", "--eps", "0.05"], "at least 2"),
+        (vec!["bounds", "--n", "100", "--eps", "0.7"], "0.5"),
+        (
+            vec!["bounds", "--n", "100", "--eps", "0.05", "--beta", "1.5"],
+            "beta",
+        ),
+        (
+            vec!["bounds", "--n", "3", "--eps", "0.05", "--dim", "3"],
+            "3",
+        ),
+    ] {
+        let out = riskcone(&args);
+        assert!(!out.status.success(), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
