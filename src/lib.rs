@@ -16,6 +16,7 @@
 #![deny(missing_docs)]
 
 pub mod cli;
+pub mod scene;
 
 pub use riskcone_backends as backends;
 pub use riskcone_dsl as dsl;

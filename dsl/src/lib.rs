@@ -14,11 +14,13 @@ pub mod error;
 pub mod expr;
 mod linalg;
 pub mod model;
+pub mod planning;
 pub mod program;
 pub mod quad;
 pub mod risk;
 mod serde_f64;
 pub mod uncertainty;
+pub mod validate;
 pub mod var;
 
 pub use constraint::{norm2, Constraint, Norm2, Sense};
