@@ -15,6 +15,11 @@
 //! ```
 #![deny(missing_docs)]
 
+// The README's examples run as doc tests.
+#[doc = include_str!("../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;
+
 pub mod cli;
 pub mod scene;
 

@@ -100,6 +100,7 @@ impl Display for ConeProgram {
                     origin(self, &self.rows[start])
                 )?,
             }
+            #[allow(clippy::needless_range_loop)]
             for r in start..start + d {
                 let mut line = String::new();
                 let mut first = true;

@@ -44,7 +44,7 @@ impl CscMatrix {
     /// # Panics
     /// When a triplet lies outside `m x n` (an internal invariant of the compiler).
     pub fn from_triplets(m: usize, n: usize, mut triplets: Vec<(usize, usize, f64)>) -> Self {
-        triplets.sort_by(|a, b| (a.1, a.0).cmp(&(b.1, b.0)));
+        triplets.sort_by_key(|t| (t.1, t.0));
         let mut colptr = vec![0usize; n + 1];
         let mut rowval = Vec::with_capacity(triplets.len());
         let mut nzval: Vec<f64> = Vec::with_capacity(triplets.len());
