@@ -27,7 +27,7 @@ pub use constraint::{norm2, Constraint, Norm2, Sense};
 pub use dynamics::{Dynamics, Trajectory};
 pub use error::ModelError;
 pub use expr::{AffExpr, VecExpr};
-pub use model::{Model, ObjectiveSense, Statement, StatementBody, StatementId};
+pub use model::{CompileOptions, Model, ObjectiveSense, Statement, StatementBody, StatementId};
 pub use program::{
     BigMSource, BoundRows, Cone, ConeProgram, CscMatrix, OneHotGroup, RowOrigin, RowTags,
     StatementInfo, StatementKind,

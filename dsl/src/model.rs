@@ -4,6 +4,7 @@ use crate::constraint::Constraint;
 use crate::error::ModelError;
 use crate::expr::AffExpr;
 use crate::quad::QuadExpr;
+use crate::risk::statement::RiskStatement;
 use crate::var::{ModelId, Var, VarKind, VarVec, VariableInfo};
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
@@ -23,6 +24,8 @@ pub enum StatementBody {
         /// One block of equality rows per step `t = 0..T-1` (`x_{t+1} - A_t x_t - B_t u_t`).
         steps: Vec<Vec<AffExpr>>,
     },
+    /// A risk statement (chance or CVaR constraint, avoidance, joint avoidance).
+    Risk(Box<RiskStatement>),
 }
 
 /// One statement with its label.
@@ -62,6 +65,22 @@ pub struct Model {
     names: HashSet<String>,
     pub(crate) statements: Vec<Statement>,
     pub(crate) objective: Option<(ObjectiveSense, QuadExpr)>,
+    pub(crate) options: CompileOptions,
+}
+
+/// Options of the compiler.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CompileOptions {
+    /// Drop avoidance faces that bounds prove can never be satisfied, and whole groups whose
+    /// obstacle is provably avoided over the reachable set (default true). Either way the
+    /// feasible set is the same.
+    pub presolve: bool,
+}
+
+impl Default for CompileOptions {
+    fn default() -> Self {
+        CompileOptions { presolve: true }
+    }
 }
 
 impl Default for Model {
@@ -79,7 +98,18 @@ impl Model {
             names: HashSet::new(),
             statements: Vec::new(),
             objective: None,
+            options: CompileOptions::default(),
         }
+    }
+
+    /// The compiler's options.
+    pub fn compile_options(&self) -> CompileOptions {
+        self.options
+    }
+
+    /// Set the compiler's options.
+    pub fn set_compile_options(&mut self, options: CompileOptions) {
+        self.options = options;
     }
 
     /// This model's identity (handles carry it).
@@ -248,6 +278,7 @@ impl Model {
         match body {
             StatementBody::Constraint(c) => c.for_each_expr(&mut check),
             StatementBody::Dynamics { steps } => steps.iter().flatten().for_each(&mut check),
+            StatementBody::Risk(r) => r.for_each_expr(&mut check),
         }
         result
     }

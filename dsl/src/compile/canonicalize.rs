@@ -5,13 +5,15 @@
 //! - `||x|| <= t` becomes `s = (t, x)`, `s` in the second-order cone;
 //! - dynamics become one zero block per step, tagged with the step.
 //!
-//! Every model statement is listed here, in order, so later passes can refer to it.
+//! Every model statement is listed here, in order, so later passes can refer to it; risk
+//! statements are left to [`super::lower_risk`] and [`super::big_m`].
 
 use super::{BlockCone, Lowering, Pass, RowBlock};
 use crate::constraint::{Constraint, Sense};
 use crate::error::ModelError;
 use crate::model::{Model, StatementBody};
 use crate::program::{RowTags, StatementInfo, StatementKind};
+use crate::risk::statement::RiskStatement;
 
 /// See the module documentation.
 pub struct Canonicalize;
@@ -45,6 +47,10 @@ impl Pass for Canonicalize {
                     }
                     StatementKind::Dynamics
                 }
+                StatementBody::Risk(r) => match **r {
+                    RiskStatement::Single { .. } => StatementKind::Risk,
+                    RiskStatement::Avoid { .. } => StatementKind::Avoid,
+                },
             };
             work.statements.push(StatementInfo {
                 label: st.label.clone(),

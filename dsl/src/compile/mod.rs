@@ -5,10 +5,14 @@
 //!
 //! 1. [`canonicalize`]: convex constraints and dynamics become blocks of cone rows
 //!    `s = f(x)`, `s in K`;
-//! 2. [`variable_bounds`]: finite variable bounds become `Nonnegative` rows, recorded per
+//! 2. [`lower_risk`]: single chance and CVaR constraints become second-order cone rows, per
+//!    mode (Lemma 1, Theorem 1);
+//! 3. [`big_m`]: avoidance events become Big-M disjunctions with one-hot binaries, M derived
+//!    from bounds proven by a [`reachability::BoundOracle`], with presolve;
+//! 4. [`variable_bounds`]: finite variable bounds become `Nonnegative` rows, recorded per
 //!    variable so branch and bound can change them through `b` alone;
-//! 3. [`objective`]: the objective becomes `1/2 x'Px + q'x + c` with convexity checked;
-//! 4. [`assemble`]: blocks are ordered by cone (zero, nonnegative, second-order) into sparse
+//! 5. [`objective`]: the objective becomes `1/2 x'Px + q'x + c` with convexity checked;
+//! 6. [`assemble`]: blocks are ordered by cone (zero, nonnegative, second-order) into sparse
 //!    `A`, `b`, with the provenance of every row.
 //!
 //! Passes only append variables (auxiliary binaries, epigraph variables), so a solution of
@@ -16,8 +20,11 @@
 //! model: mapping back is the identity on the model's own variables.
 
 pub mod assemble;
+pub mod big_m;
 pub mod canonicalize;
+pub mod lower_risk;
 pub mod objective;
+pub mod reachability;
 pub mod variable_bounds;
 
 use crate::error::ModelError;
@@ -121,18 +128,22 @@ pub trait Pass {
     fn apply(&self, model: &Model, work: &mut Lowering) -> Result<(), ModelError>;
 }
 
-/// The passes in order.
-pub fn passes() -> Vec<Box<dyn Pass>> {
-    vec![
-        Box::new(canonicalize::Canonicalize),
-        Box::new(variable_bounds::VariableBounds),
-        Box::new(objective::Objective),
-    ]
-}
-
 impl Model {
-    /// Compile to a [`ConeProgram`] with every pass of [`passes`].
+    /// Compile to a [`ConeProgram`], proving Big-M bounds by interval propagation
+    /// ([`IntervalBounds`](reachability::IntervalBounds)).
     pub fn compile(&self) -> Result<ConeProgram, ModelError> {
+        self.compile_with(&reachability::IntervalBounds)
+    }
+
+    /// Compile with a given source of proven bounds for Big-M and presolve.
+    ///
+    /// The passes run in order: `canonicalize`, `lower_risk`, `big_m` (with an oracle built
+    /// from the convex part: everything but the risk statements, integrality relaxed),
+    /// `variable_bounds`, `objective`, `assemble`.
+    pub fn compile_with(
+        &self,
+        bounds: &dyn reachability::BoundOracleFactory,
+    ) -> Result<ConeProgram, ModelError> {
         let mut work = Lowering {
             vars: self.vars.clone(),
             statements: Vec::new(),
@@ -140,9 +151,39 @@ impl Model {
             model_id: Some(self.id),
             ..Lowering::default()
         };
-        for pass in passes() {
+        canonicalize::Canonicalize.apply(self, &mut work)?;
+        let oracle = self.convex_oracle(&work, bounds)?;
+        let passes: [&dyn Pass; 4] = [
+            &lower_risk::LowerRisk,
+            &big_m::BigMPass { oracle: &*oracle },
+            &variable_bounds::VariableBounds,
+            &objective::Objective,
+        ];
+        for pass in passes {
             pass.apply(self, &mut work)?;
         }
         Ok(assemble::assemble(work))
+    }
+
+    /// The oracle over the convex part (built only when an avoidance statement needs it).
+    fn convex_oracle(
+        &self,
+        work: &Lowering,
+        bounds: &dyn reachability::BoundOracleFactory,
+    ) -> Result<Box<dyn reachability::BoundOracle>, ModelError> {
+        let needs = self.statements.iter().any(|s| {
+            matches!(&s.body, crate::StatementBody::Risk(r)
+                if matches!(**r, crate::risk::RiskStatement::Avoid { .. }))
+        });
+        if !needs {
+            return Ok(Box::new(reachability::VariableIntervals {
+                lower: vec![f64::NEG_INFINITY; work.vars.len()],
+                upper: vec![f64::INFINITY; work.vars.len()],
+            }));
+        }
+        let mut convex = work.clone();
+        variable_bounds::VariableBounds.apply(self, &mut convex)?;
+        convex.q = vec![0.0; convex.vars.len()];
+        bounds.build(&assemble::assemble(convex))
     }
 }
