@@ -47,16 +47,29 @@ fn single_gaussian_chance_constraint_rows() {
     assert_eq!(p.cones, vec![Cone::SecondOrder(3)]);
     let rows = cone_rows(&p, 0);
     assert!(close(rows[0].0[0], 1.0) && close(rows[0].1, 3.0));
-    let mut tail: Vec<(f64, f64)> = rows[1..].iter().map(|(a, b)| (a[0].abs(), b.abs())).collect();
+    let mut tail: Vec<(f64, f64)> = rows[1..]
+        .iter()
+        .map(|(a, b)| (a[0].abs(), b.abs()))
+        .collect();
     tail.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    assert!(close(tail[0].0, 0.0) && close(tail[0].1, 0.1 * GAMMA_95), "{tail:?}");
-    assert!(close(tail[1].0, 0.2 * GAMMA_95) && close(tail[1].1, 0.0), "{tail:?}");
+    assert!(
+        close(tail[0].0, 0.0) && close(tail[0].1, 0.1 * GAMMA_95),
+        "{tail:?}"
+    );
+    assert!(
+        close(tail[1].0, 0.2 * GAMMA_95) && close(tail[1].1, 0.0),
+        "{tail:?}"
+    );
     // Closed form of the optimum: (3 - x)^2 = G^2 (0.04 x^2 + 0.01), smaller root.
     let g2 = GAMMA_95 * GAMMA_95;
     let (a, b, c) = (1.0 - 0.04 * g2, -6.0, 9.0 - 0.01 * g2);
     let x_star = (-b - (b * b - 4.0 * a * c).sqrt()) / (2.0 * a);
     let sol = Clarabel.solve(&p, &SolveOptions::default()).unwrap();
-    assert!((sol.value(x) - x_star).abs() < 1e-6, "{} vs {x_star}", sol.value(x));
+    assert!(
+        (sol.value(x) - x_star).abs() < 1e-6,
+        "{} vs {x_star}",
+        sol.value(x)
+    );
 }
 
 fn face(mean: DVector<f64>, var: f64) -> FaceDelta {
@@ -77,7 +90,10 @@ fn avoid_rows_with_user_big_m() {
     let polytope = UncertainPolytope {
         modes: vec![PolytopeMode {
             weight: 1.0,
-            faces: vec![face(dvector![1.0, -1.0], 1e-2), face(dvector![-1.0, -2.0], 1e-2)],
+            faces: vec![
+                face(dvector![1.0, -1.0], 1e-2),
+                face(dvector![-1.0, -2.0], 1e-2),
+            ],
         }],
     };
     let event = AvoidEvent {

@@ -5,11 +5,13 @@
 //! returns a [`Solution`], so swapping backends is one line.
 #![deny(missing_docs)]
 
+pub mod bounds;
 pub mod clarabel_backend;
 pub mod error;
 pub mod solution;
 pub mod solver;
 
+pub use bounds::LpBounds;
 pub use clarabel_backend::Clarabel;
 pub use error::SolverError;
 pub use solution::{Solution, SolveStats, Status};

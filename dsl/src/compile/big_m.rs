@@ -71,7 +71,9 @@ impl QBox {
         if !self.is_finite() {
             return None;
         }
-        let free: Vec<usize> = (0..self.lo.len()).filter(|&i| self.lo[i] < self.hi[i]).collect();
+        let free: Vec<usize> = (0..self.lo.len())
+            .filter(|&i| self.lo[i] < self.hi[i])
+            .collect();
         if free.len() > MAX_VERTEX_DIM {
             return None;
         }
@@ -79,7 +81,11 @@ impl QBox {
         let (mut max, mut min_lin) = (f64::NEG_INFINITY, f64::INFINITY);
         for mask in 0u32..(1u32 << free.len()) {
             for (b, &i) in free.iter().enumerate() {
-                q[i] = if mask & (1 << b) != 0 { self.hi[i] } else { self.lo[i] };
+                q[i] = if mask & (1 << b) != 0 {
+                    self.hi[i]
+                } else {
+                    self.lo[i]
+                };
             }
             max = max.max(cone.value(&q));
             min_lin = min_lin.min(cone.mu.dot(&q));
@@ -114,7 +120,9 @@ impl Pass for BigMPass<'_> {
                 let qbox = QBox::of(&event.q, self.oracle);
                 for (k, mode) in event.polytope.modes.iter().enumerate() {
                     let (j, t) = (event.obstacle, event.step);
-                    let name = |i: usize| format!("'{}' obstacle {j}, mode {k}, step {t}, face {i}", st.label);
+                    let name = |i: usize| {
+                        format!("'{}' obstacle {j}, mode {k}, step {t}, face {i}", st.label)
+                    };
                     let mut cones = Vec::with_capacity(mode.faces.len());
                     let mut ranges = Vec::with_capacity(mode.faces.len());
                     for (i, face) in mode.faces.iter().enumerate() {
@@ -126,7 +134,10 @@ impl Pass for BigMPass<'_> {
                     let mut kept: Vec<usize> = (0..cones.len()).collect();
                     if presolve {
                         // A face that holds over the whole box: the group is always satisfied.
-                        if ranges.iter().any(|r| matches!(r, Some((_, hi)) if *hi <= 0.0)) {
+                        if ranges
+                            .iter()
+                            .any(|r| matches!(r, Some((_, hi)) if *hi <= 0.0))
+                        {
                             continue;
                         }
                         let possible: Vec<usize> = kept
@@ -147,7 +158,16 @@ impl Pass for BigMPass<'_> {
                     };
                     if kept.len() == 1 {
                         let i = kept[0];
-                        cone_blocks(work, &cones[i], &event.q, AffExpr::zero(), id, &mut index, tags(i), &name(i))?;
+                        cone_blocks(
+                            work,
+                            &cones[i],
+                            &event.q,
+                            AffExpr::zero(),
+                            id,
+                            &mut index,
+                            tags(i),
+                            &name(i),
+                        )?;
                         continue;
                     }
                     let mut vars = Vec::with_capacity(kept.len());
@@ -165,7 +185,16 @@ impl Pass for BigMPass<'_> {
                         let rhs = AffExpr::constant_expr(m.0) - z * m.0;
                         let mut tg = tags(i);
                         tg.big_m = Some(m);
-                        blocks.push(cone_blocks(work, &cones[i], &event.q, rhs, id, &mut index, tg, &name(i))?);
+                        blocks.push(cone_blocks(
+                            work,
+                            &cones[i],
+                            &event.q,
+                            rhs,
+                            id,
+                            &mut index,
+                            tg,
+                            &name(i),
+                        )?);
                         vars.push(z.index());
                     }
                     work.push_block(RowBlock {

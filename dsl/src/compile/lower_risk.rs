@@ -101,7 +101,10 @@ pub(crate) fn cone_blocks(
         statement,
         first_index: *index,
         tags: RowTags {
-            role: Some(format!("risk cone, Gamma = {}, c = {}", cone.gamma, cone.coefficient)),
+            role: Some(format!(
+                "risk cone, Gamma = {}, c = {}",
+                cone.gamma, cone.coefficient
+            )),
             ..tags
         },
     }));

@@ -151,6 +151,9 @@ mod tests {
         let p = m.compile().unwrap();
         let oracle = IntervalBounds.build(&p).unwrap();
         let (lo, hi) = oracle.bounds(&(traj.x(3)[0].clone() * 2.0 + 1.0));
-        assert!((lo - (-3.0)).abs() < 1e-9 && (hi - 15.0).abs() < 1e-9, "{lo} {hi}");
+        assert!(
+            (lo - (-3.0)).abs() < 1e-9 && (hi - 15.0).abs() < 1e-9,
+            "{lo} {hi}"
+        );
     }
 }

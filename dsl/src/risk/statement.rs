@@ -351,7 +351,11 @@ fn check_q(what: &str, q: &VecExpr, dim: usize) -> Result<(), ModelError> {
     Ok(())
 }
 
-fn check_moments(what: &str, moments: &Moments, counts: &[Option<usize>]) -> Result<(), ModelError> {
+fn check_moments(
+    what: &str,
+    moments: &Moments,
+    counts: &[Option<usize>],
+) -> Result<(), ModelError> {
     if let Moments::Robust { .. } = moments {
         if counts.iter().any(Option::is_none) {
             return Err(risk_error(
@@ -425,7 +429,14 @@ impl Model {
     ) -> Result<StatementId, ModelError> {
         let weights: Vec<f64> = event.polytope.modes.iter().map(|m| m.weight).collect();
         let eps = mode_eps(label, spec.eps, &weights, &spec.allocation)?;
-        self.push_avoid(label, vec![event], vec![eps], spec.kind, spec.moments, big_m)
+        self.push_avoid(
+            label,
+            vec![event],
+            vec![eps],
+            spec.kind,
+            spec.moments,
+            big_m,
+        )
     }
 
     /// Add many avoidance events under one total risk `eps_total`, split by Boole's inequality
@@ -447,7 +458,10 @@ impl Model {
     ) -> Result<StatementId, ModelError> {
         check_eps(label, eps_total)?;
         if events.is_empty() {
-            return Err(risk_error(label, "a joint risk statement needs at least one event"));
+            return Err(risk_error(
+                label,
+                "a joint risk statement needs at least one event",
+            ));
         }
         let n = events.len();
         let eps: Vec<Vec<f64>> = match allocation {
@@ -464,8 +478,7 @@ impl Model {
                     });
                 }
                 let total: f64 = w.iter().sum();
-                if w.iter().any(|x| !(*x > 0.0)) || (total - eps_total).abs() > 1e-9 * eps_total
-                {
+                if w.iter().any(|x| !(*x > 0.0)) || (total - eps_total).abs() > 1e-9 * eps_total {
                     return Err(risk_error(
                         label,
                         format!(
@@ -533,12 +546,18 @@ impl Model {
     ) -> Result<StatementId, ModelError> {
         match big_m {
             BigM::User(m) | BigM::Tightest(m) if !(m.is_finite() && m > 0.0) => {
-                return Err(risk_error(label, format!("Big-M = {m} must be positive and finite")));
+                return Err(risk_error(
+                    label,
+                    format!("Big-M = {m} must be positive and finite"),
+                ));
             }
             _ => {}
         }
         for (e, event) in events.iter().enumerate() {
-            let what = format!("{label}: event {e} (obstacle {}, step {})", event.obstacle, event.step);
+            let what = format!(
+                "{label}: event {e} (obstacle {}, step {})",
+                event.obstacle, event.step
+            );
             check_polytope(&what, &event.polytope, event.q.len())?;
             let counts: Vec<Option<usize>> = event
                 .polytope

@@ -1,0 +1,137 @@
+//! [`LpBounds`]: bounds on affine expressions over the convex part of a model, by solving
+//! `min e(x)` and `max e(x)` with Clarabel (integrality relaxed). Tighter than interval
+//! propagation when limits couple variables (the paper's diamond-shaped velocity and input
+//! limits), so the derived Big-M constants are small.
+//!
+//! One Clarabel solver is set up per compile and re-solved with a new `q` per query
+//! (`update_q` keeps the factorisation pattern); answers are cached per expression.
+
+use crate::clarabel_backend::{clarabel_settings, to_clarabel_cones, to_clarabel_csc};
+use crate::solver::SolveOptions;
+use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus};
+use riskcone_dsl::compile::reachability::{BoundOracle, BoundOracleFactory};
+use riskcone_dsl::{AffExpr, ConeProgram, ModelError};
+use std::cell::RefCell;
+use std::collections::HashMap;
+
+/// Builds an [`LpOracle`] (pass it to `Model::compile_with`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LpBounds;
+
+/// Answers bound queries with a Clarabel solver set up once.
+pub struct LpOracle {
+    solver: RefCell<DefaultSolver<f64>>,
+    n: usize,
+    cache: RefCell<HashMap<Vec<(usize, u64)>, (f64, f64)>>,
+}
+
+impl BoundOracleFactory for LpBounds {
+    fn build(&self, convex: &ConeProgram) -> Result<Box<dyn BoundOracle>, ModelError> {
+        let fail = |why: String| ModelError::InvalidRisk {
+            what: "bounds for Big-M (LpBounds)".into(),
+            why,
+        };
+        let options = SolveOptions {
+            feas_tol: 1e-9,
+            ..SolveOptions::default()
+        };
+        let settings = clarabel_settings(&options, false).map_err(|e| fail(e.to_string()))?;
+        let p = to_clarabel_csc(&riskcone_dsl::CscMatrix::zeros(convex.n, convex.n));
+        let a = to_clarabel_csc(&convex.a);
+        let cones = to_clarabel_cones(&convex.cones);
+        let q = vec![0.0; convex.n];
+        let solver = DefaultSolver::new(&p, &q, &a, &convex.b, &cones, settings)
+            .map_err(|e| fail(e.to_string()))?;
+        Ok(Box::new(LpOracle {
+            solver: RefCell::new(solver),
+            n: convex.n,
+            cache: RefCell::new(HashMap::new()),
+        }))
+    }
+}
+
+impl LpOracle {
+    /// `min c'x` over the convex set (`-inf` when unbounded or when the solve fails, so the
+    /// answer is always a valid bound).
+    fn minimise(&self, c: &[f64]) -> f64 {
+        let mut solver = self.solver.borrow_mut();
+        if solver.update_q(&c.to_vec()).is_err() {
+            return f64::NEG_INFINITY;
+        }
+        solver.solve();
+        match solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                let x = &solver.solution.x;
+                let v: f64 = c.iter().zip(x).map(|(a, b)| a * b).sum();
+                // Interior-point accuracy: step back a little so the bound stays valid.
+                v - 1e-6 * (1.0 + v.abs())
+            }
+            // Infeasible convex part: every bound is vacuous; report none.
+            _ => f64::NEG_INFINITY,
+        }
+    }
+}
+
+impl BoundOracle for LpOracle {
+    fn bounds(&self, e: &AffExpr) -> (f64, f64) {
+        let e = e.simplified();
+        if e.terms().is_empty() {
+            return (e.constant(), e.constant());
+        }
+        let key: Vec<(usize, u64)> = e
+            .terms()
+            .iter()
+            .map(|(v, c)| (v.index(), c.to_bits()))
+            .collect();
+        if let Some(&(lo, hi)) = self.cache.borrow().get(&key) {
+            return (lo + e.constant(), hi + e.constant());
+        }
+        let mut c = vec![0.0; self.n];
+        for (v, k) in e.terms() {
+            if v.index() >= self.n {
+                return (f64::NEG_INFINITY, f64::INFINITY);
+            }
+            c[v.index()] = *k;
+        }
+        let lo = self.minimise(&c);
+        let neg: Vec<f64> = c.iter().map(|v| -v).collect();
+        let hi = -self.minimise(&neg);
+        self.cache.borrow_mut().insert(key, (lo, hi));
+        (lo + e.constant(), hi + e.constant())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{dmatrix, dvector};
+    use riskcone_dsl::compile::reachability::IntervalBounds;
+    use riskcone_dsl::{Constraint, Model};
+
+    #[test]
+    fn lp_bounds_see_coupled_limits_that_intervals_miss() {
+        // The diamond of the paper's limits, |y| <= x/2 and |y| <= 2 - x/2: x in [0, 4],
+        // y in [-1, 1]. Every row has two unbounded variables, so interval propagation proves
+        // nothing; the LP gives the exact intervals.
+        let mut m = Model::new();
+        let v = m.add_vector("v", 2).unwrap();
+        let h = dmatrix![-0.5, 1.0; -0.5, -1.0; 0.5, 1.0; 0.5, -1.0];
+        m.add(Constraint::polytope(&h, &v.expr(), &dvector![0.0, 0.0, 2.0, 2.0]).unwrap())
+            .unwrap();
+        let p = m.compile().unwrap();
+        let lp = LpBounds.build(&p).unwrap();
+        let (lo, hi) = lp.bounds(&AffExpr::from(v[1]));
+        assert!(
+            (lo + 1.0).abs() < 1e-4 && (hi - 1.0).abs() < 1e-4,
+            "{lo} {hi}"
+        );
+        assert!(lo <= -1.0 && hi >= 1.0, "bounds must stay valid");
+        let (lo, hi) = lp.bounds(&(AffExpr::from(v[0]) * 2.0 + 1.0));
+        assert!(
+            (lo - 1.0).abs() < 1e-4 && (hi - 9.0).abs() < 1e-4,
+            "{lo} {hi}"
+        );
+        let iv = IntervalBounds.build(&p).unwrap();
+        assert_eq!(iv.bounds(&AffExpr::from(v[1])).1, f64::INFINITY);
+    }
+}
