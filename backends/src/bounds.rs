@@ -14,6 +14,9 @@ use riskcone_dsl::{AffExpr, ConeProgram, ModelError};
 use std::cell::RefCell;
 use std::collections::HashMap;
 
+/// An expression's terms as `(column, coefficient bits)`, the cache key.
+type ExprKey = Vec<(usize, u64)>;
+
 /// Builds an [`LpOracle`] (pass it to `Model::compile_with`).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct LpBounds;
@@ -22,7 +25,7 @@ pub struct LpBounds;
 pub struct LpOracle {
     solver: RefCell<DefaultSolver<f64>>,
     n: usize,
-    cache: RefCell<HashMap<Vec<(usize, u64)>, (f64, f64)>>,
+    cache: RefCell<HashMap<ExprKey, (f64, f64)>>,
 }
 
 impl BoundOracleFactory for LpBounds {
@@ -78,7 +81,7 @@ impl BoundOracle for LpOracle {
         if e.terms().is_empty() {
             return (e.constant(), e.constant());
         }
-        let key: Vec<(usize, u64)> = e
+        let key: ExprKey = e
             .terms()
             .iter()
             .map(|(v, c)| (v.index(), c.to_bits()))

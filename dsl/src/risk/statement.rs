@@ -290,6 +290,16 @@ impl RiskStatement {
     }
 }
 
+/// `x > 0` and finite (false for NaN).
+fn positive(x: f64) -> bool {
+    x.is_finite() && x > 0.0
+}
+
+/// `|x - target| <= tol` (false for NaN).
+fn within(x: f64, target: f64, tol: f64) -> bool {
+    (x - target).abs() <= tol
+}
+
 fn risk_error(what: &str, why: impl Into<String>) -> ModelError {
     ModelError::InvalidRisk {
         what: what.into(),
@@ -329,7 +339,7 @@ pub(crate) fn mode_eps(
                 check_eps(what, ek)?;
             }
             let total: f64 = e.iter().zip(weights).map(|(a, w)| a * w).sum();
-            if (total - eps).abs() > 1e-9 * eps.max(1e-12) {
+            if !within(total, eps, 1e-9 * eps.max(1e-12)) {
                 return Err(risk_error(
                     what,
                     format!("per-mode allocation gives sum pi_k eps_k = {total}, not eps = {eps}"),
@@ -373,7 +383,7 @@ fn check_polytope(what: &str, p: &UncertainPolytope, dim: usize) -> Result<(), M
         return Err(risk_error(what, "the uncertain polytope has no modes"));
     }
     let total: f64 = p.modes.iter().map(|m| m.weight).sum();
-    if p.modes.iter().any(|m| !(m.weight > 0.0)) || (total - 1.0).abs() > 1e-9 {
+    if p.modes.iter().any(|m| !positive(m.weight)) || !within(total, 1.0, 1e-9) {
         return Err(risk_error(
             what,
             format!("mode weights must be positive and sum to 1 (they sum to {total})"),
@@ -478,7 +488,7 @@ impl Model {
                     });
                 }
                 let total: f64 = w.iter().sum();
-                if w.iter().any(|x| !(*x > 0.0)) || (total - eps_total).abs() > 1e-9 * eps_total {
+                if w.iter().any(|x| !positive(*x)) || !within(total, eps_total, 1e-9 * eps_total) {
                     return Err(risk_error(
                         label,
                         format!(
@@ -515,7 +525,7 @@ impl Model {
                         total += m.weight * x;
                     }
                 }
-                if (total - eps_total).abs() > 1e-9 * eps_total {
+                if !within(total, eps_total, 1e-9 * eps_total) {
                     return Err(risk_error(
                         label,
                         format!(
