@@ -6,6 +6,7 @@
 //! fixed).
 #![deny(missing_docs)]
 
+pub mod cbf;
 pub mod compile;
 pub mod constraint;
 mod display;
