@@ -5,12 +5,16 @@
 //! returns a [`Solution`], so swapping backends is one line.
 #![deny(missing_docs)]
 
+pub mod bnb;
 pub mod clarabel_backend;
+pub mod enumerate;
 pub mod error;
 pub mod solution;
 pub mod solver;
 
+pub use bnb::BranchAndBound;
 pub use clarabel_backend::Clarabel;
+pub use enumerate::Enumerate;
 pub use error::SolverError;
 pub use solution::{Solution, SolveStats, Status};
 pub use solver::{Capabilities, SolveOptions, Solver};

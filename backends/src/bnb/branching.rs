@@ -1,0 +1,506 @@
+//! Which integers a node branches on, and its children.
+//!
+//! With one-hot groups ([`ConeProgram::groups`]) the search branches on a whole group: the
+//! fractional group of the earliest time step (ties: the most fractional, `1 - max_i x_i`), one
+//! child per free face with that face's binary fixed to 1 and the group's other free binaries
+//! to 0; a group with more than [`FACE_CHILDREN_MAX`] free faces is split SOS1-style into two
+//! halves instead (one child fixes the first half to 0, the other the second). Otherwise it
+//! branches on the most fractional integer (ties: the lowest index), `x <= floor(v)` and
+//! `x >= floor(v) + 1`.
+//!
+//! A group is used only when the program states that exactly one of its binaries is 1 (an
+//! equality row `c * sum x = c`, or the two inequalities `sum x <= 1` and `sum x >= 1`, over
+//! exactly the group's columns): the children partition the node only then. Groups without
+//! such a row are left to variable branching.
+//!
+//! Children are returned least preferred first, so that the preferred child (the face with the
+//! largest value, the half holding more of the mass, the nearer rounding) is processed first.
+
+use super::node::{BoundChange, Node};
+use super::prepare::Prepared;
+use riskcone_dsl::{Cone, ConeProgram};
+
+/// Groups with at most this many free faces get one child per face; larger ones are halved.
+pub const FACE_CHILDREN_MAX: usize = 4;
+
+/// How branch and bound chooses what to branch on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum BranchingRule {
+    /// Branch on one-hot groups when the program has verified ones (earliest step first),
+    /// otherwise on the most fractional integer.
+    #[default]
+    Auto,
+    /// Always branch on the most fractional integer, ignoring groups.
+    MostFractional,
+}
+
+/// Distance of `v` to the nearest integer.
+pub(crate) fn fractionality(v: f64) -> f64 {
+    let f = v - v.floor();
+    f.min(1.0 - f)
+}
+
+/// A verified one-hot group, by integer indices.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct FaceGroup {
+    /// Integer indices `k` of the binaries, in face order.
+    pub vars: Vec<u32>,
+    /// Time step (`usize::MAX` when the group has none, so it comes last).
+    pub step: usize,
+}
+
+/// The branching rule with the groups it may use.
+#[derive(Clone, Debug)]
+pub(crate) struct Branching {
+    /// Verified groups, by step (stable, so program order breaks ties).
+    pub groups: Vec<FaceGroup>,
+}
+
+/// True when row `r` is an equality (`Zero` cone) or `Nonnegative` row, by cone.
+fn row_cones(program: &ConeProgram) -> Vec<u8> {
+    let mut kind = Vec::with_capacity(program.m());
+    for cone in &program.cones {
+        let code = match cone {
+            Cone::Zero(_) => 0u8,
+            Cone::Nonnegative(_) => 1,
+            Cone::SecondOrder(_) => 2,
+        };
+        kind.extend(std::iter::repeat(code).take(cone.dim()));
+    }
+    kind
+}
+
+/// The integer indices of a group when the program says exactly one of its binaries is 1.
+fn verify_group(
+    program: &ConeProgram,
+    prep: &Prepared<'_>,
+    rows: &[Vec<(usize, f64)>],
+    cones: &[u8],
+    vars: &[usize],
+) -> Option<Vec<u32>> {
+    if vars.len() < 2 {
+        return None;
+    }
+    let mut ks = Vec::with_capacity(vars.len());
+    for &j in vars {
+        let k = (*prep.integer_of.get(j)?)?;
+        if prep.lower[k] < 0.0 || prep.upper[k] > 1.0 || ks.contains(&(k as u32)) {
+            return None;
+        }
+        ks.push(k as u32);
+    }
+    let a = &program.a;
+    let first = vars[0];
+    let (mut equal, mut at_most, mut at_least) = (false, false, false);
+    for idx in a.colptr[first]..a.colptr[first + 1] {
+        let r = a.rowval[idx];
+        let c = a.nzval[idx];
+        let row = &rows[r];
+        let same_support = row.len() == vars.len()
+            && row.iter().all(|&(j, v)| v == c && vars.contains(&j));
+        if !same_support || c == 0.0 {
+            continue;
+        }
+        // The row is s = b - c * sum x; the sum equals, or is bounded by, b / c.
+        if (program.b[r] / c - 1.0).abs() > 1e-12 {
+            continue;
+        }
+        match (cones[r], c > 0.0) {
+            (0, _) => equal = true,
+            (1, true) => at_most = true,
+            (1, false) => at_least = true,
+            _ => {}
+        }
+    }
+    (equal || (at_most && at_least)).then_some(ks)
+}
+
+impl Branching {
+    /// The rule's groups: the program's one-hot groups that pass verification, or none.
+    pub fn new(program: &ConeProgram, prep: &Prepared<'_>, rule: BranchingRule) -> Self {
+        let mut groups = Vec::new();
+        if rule == BranchingRule::Auto && !program.groups.is_empty() {
+            let rows = program.a.rows();
+            let cones = row_cones(program);
+            for g in &program.groups {
+                if let Some(vars) = verify_group(program, prep, &rows, &cones, &g.vars) {
+                    groups.push(FaceGroup {
+                        vars,
+                        step: g.step.unwrap_or(usize::MAX),
+                    });
+                }
+            }
+            groups.sort_by_key(|g| g.step);
+        }
+        Branching { groups }
+    }
+
+    /// Children of a node whose point `xint` (one value per integer) has a fractional
+    /// integer, given the node's bounds.
+    pub fn branch(
+        &self,
+        node: &Node,
+        bound: f64,
+        xint: &[f64],
+        lower: &[f64],
+        upper: &[f64],
+        int_tol: f64,
+    ) -> Vec<Node> {
+        let mut best: Option<(usize, usize, f64)> = None;
+        for (gi, g) in self.groups.iter().enumerate() {
+            if best.is_some_and(|(_, step, _)| g.step > step) {
+                break;
+            }
+            let mut free = 0;
+            let mut max_x = f64::NEG_INFINITY;
+            let mut fractional = false;
+            for &k in &g.vars {
+                let k = k as usize;
+                if lower[k] < upper[k] {
+                    free += 1;
+                    max_x = max_x.max(xint[k]);
+                    fractional |= fractionality(xint[k]) > int_tol;
+                }
+            }
+            if free >= 2 && fractional {
+                let score = 1.0 - max_x;
+                if best.map_or(true, |(_, _, s)| score > s) {
+                    best = Some((gi, g.step, score));
+                }
+            }
+        }
+        if let Some((gi, _, _)) = best {
+            return self.group_children(node, bound, &self.groups[gi], |k| xint[k], lower, upper);
+        }
+        let pick = most_fractional(xint, lower, upper).filter(|&(_, f)| f > int_tol);
+        match pick {
+            Some((k, _)) => variable_children(node, bound, k, xint[k], lower, upper),
+            None => Vec::new(),
+        }
+    }
+
+    /// Children of a node whose point is integral within the tolerance but not settled by
+    /// rounding: branch on the free integer farthest from integral (empty when all are fixed).
+    pub fn branch_near_integral(
+        &self,
+        node: &Node,
+        bound: f64,
+        xint: &[f64],
+        lower: &[f64],
+        upper: &[f64],
+    ) -> Vec<Node> {
+        match most_fractional(xint, lower, upper) {
+            Some((k, _)) => variable_children(node, bound, k, xint[k], lower, upper),
+            None => Vec::new(),
+        }
+    }
+
+    /// Children of a node whose relaxation failed (no point to guide the choice): the first
+    /// group with two free faces, else the first free integer halved (empty when all fixed).
+    pub fn branch_blind(&self, node: &Node, lower: &[f64], upper: &[f64]) -> Vec<Node> {
+        for g in &self.groups {
+            let free = g
+                .vars
+                .iter()
+                .filter(|&&k| lower[k as usize] < upper[k as usize])
+                .count();
+            if free >= 2 {
+                return self.group_children(node, node.bound, g, |_| 0.0, lower, upper);
+            }
+        }
+        match (0..lower.len()).find(|&k| lower[k] < upper[k]) {
+            Some(k) => {
+                let mid = 0.5 * (lower[k] + upper[k]);
+                variable_children(node, node.bound, k, mid, lower, upper)
+            }
+            None => Vec::new(),
+        }
+    }
+
+    /// A rounding of `xint` within the bounds, written to `out`: for each group its largest
+    /// free face set to 1 and the others to 0, every other integer to its nearest value.
+    pub fn rounding(&self, xint: &[f64], lower: &[f64], upper: &[f64], out: &mut [f64]) {
+        for k in 0..xint.len() {
+            out[k] = xint[k].round().clamp(lower[k], upper[k]);
+        }
+        for g in &self.groups {
+            let mut pick: Option<usize> = None;
+            for &k in &g.vars {
+                let k = k as usize;
+                if lower[k] >= 1.0 {
+                    pick = Some(k);
+                    break;
+                }
+                if upper[k] >= 1.0 && pick.map_or(true, |p| xint[k] > xint[p]) {
+                    pick = Some(k);
+                }
+            }
+            for &k in &g.vars {
+                let k = k as usize;
+                out[k] = if Some(k) == pick { 1.0 } else { 0.0 };
+            }
+        }
+    }
+
+    /// Children over a group's free faces; `weight(k)` orders them (larger first).
+    fn group_children(
+        &self,
+        node: &Node,
+        bound: f64,
+        group: &FaceGroup,
+        weight: impl Fn(usize) -> f64,
+        lower: &[f64],
+        upper: &[f64],
+    ) -> Vec<Node> {
+        let free: Vec<usize> = group
+            .vars
+            .iter()
+            .map(|&k| k as usize)
+            .filter(|&k| lower[k] < upper[k])
+            .collect();
+        let fix = |k: usize, v: f64| BoundChange {
+            k: k as u32,
+            lower: v,
+            upper: v,
+        };
+        if free.len() <= FACE_CHILDREN_MAX {
+            // Least preferred first: smallest weight, later face on ties.
+            let mut order: Vec<usize> = (0..free.len()).collect();
+            order.sort_by(|&a, &b| {
+                weight(free[a])
+                    .total_cmp(&weight(free[b]))
+                    .then(b.cmp(&a))
+            });
+            return order
+                .into_iter()
+                .map(|chosen| {
+                    let changes = free
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &k)| fix(k, if i == chosen { 1.0 } else { 0.0 }));
+                    node.child(changes, bound)
+                })
+                .collect();
+        }
+        // SOS1 split where the cumulative weight reaches half the total.
+        let total: f64 = free.iter().map(|&k| weight(k).max(0.0)).sum();
+        let mut split = free.len() / 2;
+        if total > 0.0 {
+            let mut acc = 0.0;
+            for (i, &k) in free.iter().enumerate() {
+                acc += weight(k).max(0.0);
+                if acc >= 0.5 * total {
+                    split = i + 1;
+                    break;
+                }
+            }
+        }
+        let split = split.clamp(1, free.len() - 1);
+        let (first, second) = free.split_at(split);
+        let first_mass: f64 = first.iter().map(|&k| weight(k).max(0.0)).sum();
+        let keep_first = node.child(second.iter().map(|&k| fix(k, 0.0)), bound);
+        let keep_second = node.child(first.iter().map(|&k| fix(k, 0.0)), bound);
+        if first_mass >= total - first_mass {
+            vec![keep_second, keep_first]
+        } else {
+            vec![keep_first, keep_second]
+        }
+    }
+}
+
+/// The free integer farthest from integral (ties: lowest index), with its fractionality.
+fn most_fractional(xint: &[f64], lower: &[f64], upper: &[f64]) -> Option<(usize, f64)> {
+    let mut best: Option<(usize, f64)> = None;
+    for k in 0..xint.len() {
+        if lower[k] < upper[k] {
+            let f = fractionality(xint[k]);
+            if best.map_or(true, |(_, bf)| f > bf) {
+                best = Some((k, f));
+            }
+        }
+    }
+    best
+}
+
+/// `x_k <= s` and `x_k >= s + 1` with `s = floor(v)` kept inside `[lower, upper - 1]`; the
+/// nearer side of `v` is preferred.
+fn variable_children(
+    node: &Node,
+    bound: f64,
+    k: usize,
+    v: f64,
+    lower: &[f64],
+    upper: &[f64],
+) -> Vec<Node> {
+    let s = v.floor().clamp(lower[k], upper[k] - 1.0);
+    let kk = k as u32;
+    let down = node.child(
+        [BoundChange {
+            k: kk,
+            lower: lower[k],
+            upper: s,
+        }],
+        bound,
+    );
+    let up = node.child(
+        [BoundChange {
+            k: kk,
+            lower: s + 1.0,
+            upper: upper[k],
+        }],
+        bound,
+    );
+    if v - s <= 0.5 {
+        vec![up, down]
+    } else {
+        vec![down, up]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::prepare::{prepare, Preparation};
+    use super::*;
+    use riskcone_dsl::{Model, OneHotGroup};
+
+    /// Four binaries with `sum = 1` (or only `sum >= 1` when `exact` is false), as one group.
+    fn grouped(exact: bool, step: usize) -> ConeProgram {
+        let mut m = Model::new();
+        let z = m.add_binary_vector("z", 4).unwrap();
+        let sum = z.expr().sum();
+        if exact {
+            m.add(sum.eq_to(1.0)).unwrap();
+        } else {
+            m.add(sum.geq(1.0)).unwrap();
+        }
+        m.minimize(z[0] * 1.0);
+        let mut p = m.compile().unwrap();
+        p.groups = vec![OneHotGroup {
+            vars: z.iter().map(|v| v.index()).collect(),
+            step: Some(step),
+            obstacle: None,
+            mode: None,
+            rows: vec![Vec::new(); 4],
+        }];
+        p
+    }
+
+    fn branching_of(p: &ConeProgram, rule: BranchingRule) -> Branching {
+        let Preparation::Ready(prep) = prepare(p, 1e-6).unwrap() else {
+            panic!("feasible")
+        };
+        Branching::new(p, &prep, rule)
+    }
+
+    #[test]
+    fn groups_need_an_exactly_one_row() {
+        assert_eq!(
+            branching_of(&grouped(true, 0), BranchingRule::Auto).groups.len(),
+            1
+        );
+        assert!(branching_of(&grouped(false, 0), BranchingRule::Auto)
+            .groups
+            .is_empty());
+        assert!(branching_of(&grouped(true, 0), BranchingRule::MostFractional)
+            .groups
+            .is_empty());
+    }
+
+    #[test]
+    fn face_children_fix_the_group_largest_face_last() {
+        let br = branching_of(&grouped(true, 0), BranchingRule::Auto);
+        let (lo, up) = (vec![0.0; 4], vec![1.0; 4]);
+        let x = [0.1, 0.5, 0.0, 0.4];
+        let kids = br.branch(&Node::root(), 2.0, &x, &lo, &up, 1e-6);
+        assert_eq!(kids.len(), 4);
+        // Processed last-to-first: faces 1, 3, 0, 2.
+        let chosen: Vec<u32> = kids
+            .iter()
+            .rev()
+            .map(|n| n.changes.iter().find(|c| c.lower == 1.0).unwrap().k)
+            .collect();
+        assert_eq!(chosen, vec![1, 3, 0, 2]);
+        assert!(kids.iter().all(|n| n.changes.len() == 4 && n.bound == 2.0));
+    }
+
+    #[test]
+    fn earliest_fractional_group_then_most_fractional_wins() {
+        let mut m = Model::new();
+        let z = m.add_binary_vector("z", 6).unwrap();
+        for g in 0..3 {
+            let e = (z[2 * g] + z[2 * g + 1]).eq_to(1.0);
+            m.add(e).unwrap();
+        }
+        m.minimize(z[0] * 1.0);
+        let mut p = m.compile().unwrap();
+        let group = |a: usize, step: usize| OneHotGroup {
+            vars: vec![z[a].index(), z[a + 1].index()],
+            step: Some(step),
+            obstacle: None,
+            mode: None,
+            rows: vec![Vec::new(); 2],
+        };
+        // Steps 3, 1, 1: the step-1 groups come first; of those, the second is more fractional.
+        p.groups = vec![group(0, 3), group(2, 1), group(4, 1)];
+        let br = branching_of(&p, BranchingRule::Auto);
+        let (lo, up) = (vec![0.0; 6], vec![1.0; 6]);
+        let x = [0.5, 0.5, 0.2, 0.8, 0.4, 0.6];
+        let kids = br.branch(&Node::root(), 0.0, &x, &lo, &up, 1e-6);
+        let ks: Vec<u32> = kids[0].changes.iter().map(|c| c.k).collect();
+        assert_eq!(ks, vec![4, 5]);
+    }
+
+    #[test]
+    fn variable_branching_splits_at_the_floor_and_prefers_the_nearer_side() {
+        let mut m = Model::new();
+        let k = m.add_integer("k", 0.0, 5.0).unwrap();
+        let z = m.add_binary("z").unwrap();
+        m.minimize(k + z);
+        let p = m.compile().unwrap();
+        let br = branching_of(&p, BranchingRule::Auto);
+        let (lo, up) = (vec![0.0, 0.0], vec![5.0, 1.0]);
+        let kids = br.branch(&Node::root(), 0.0, &[2.7, 0.1], &lo, &up, 1e-6);
+        // k is most fractional (0.3 > 0.1); 2.7 is nearer 3, so "k >= 3" comes last.
+        assert_eq!(kids[0].changes[0], BoundChange { k: 0, lower: 0.0, upper: 2.0 });
+        assert_eq!(kids[1].changes[0], BoundChange { k: 0, lower: 3.0, upper: 5.0 });
+        // An integral value at the upper bound still splits the domain in two.
+        let kids = br.branch_near_integral(&Node::root(), 0.0, &[5.0, 0.0], &lo, &up);
+        assert_eq!(kids[1].changes[0], BoundChange { k: 0, lower: 5.0, upper: 5.0 });
+        assert!(br
+            .branch_near_integral(&Node::root(), 0.0, &[1.0, 0.0], &[1.0, 0.0], &[1.0, 0.0])
+            .is_empty());
+    }
+
+    #[test]
+    fn large_groups_split_in_two_halves_by_mass() {
+        let mut m = Model::new();
+        let z = m.add_binary_vector("z", 6).unwrap();
+        m.add(z.expr().sum().eq_to(1.0)).unwrap();
+        m.minimize(z[0] * 1.0);
+        let mut p = m.compile().unwrap();
+        p.groups = vec![OneHotGroup {
+            vars: z.iter().map(|v| v.index()).collect(),
+            step: None,
+            obstacle: None,
+            mode: None,
+            rows: vec![Vec::new(); 6],
+        }];
+        let br = branching_of(&p, BranchingRule::Auto);
+        let (lo, up) = (vec![0.0; 6], vec![1.0; 6]);
+        let x = [0.05, 0.05, 0.1, 0.2, 0.3, 0.3];
+        let kids = br.branch(&Node::root(), 0.0, &x, &lo, &up, 1e-6);
+        // Half the mass (0.5) is reached at face 4: halves {0..4} and {5}.
+        assert_eq!(kids.len(), 2);
+        let zeros = |n: &Node| n.changes.iter().map(|c| c.k).collect::<Vec<_>>();
+        assert_eq!(zeros(&kids[1]), vec![5]);
+        assert_eq!(zeros(&kids[0]), vec![0, 1, 2, 3, 4]);
+    }
+
+    #[test]
+    fn rounding_sets_one_face_per_group() {
+        let br = branching_of(&grouped(true, 0), BranchingRule::Auto);
+        let mut out = vec![0.0; 4];
+        br.rounding(&[0.3, 0.3, 0.4, 0.0], &[0.0; 4], &[1.0; 4], &mut out);
+        assert_eq!(out, vec![0.0, 0.0, 1.0, 0.0]);
+    }
+}

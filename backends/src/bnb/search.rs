@@ -1,0 +1,378 @@
+//! The search loop: node selection, pruning, incumbents, limits, parallel batches and the
+//! final status.
+
+use super::branching::{Branching, BranchingRule};
+use super::evaluate::{Candidate, Context, Evaluation, Outcome, Worker};
+use super::gap::{allowed_gap, mip_gap, proven, prunable};
+use super::heuristic::initial_incumbent;
+use super::log::{LogRow, NodeLog};
+use super::node::{Node, OpenNodes};
+use super::prepare::{prepare, Preparation, Prepared};
+use super::relaxation::{Relaxation, RelaxationProblem};
+use crate::clarabel_backend::check_program;
+use crate::error::SolverError;
+use crate::solution::{Solution, SolveStats, Status};
+use crate::solver::SolveOptions;
+use rayon::prelude::*;
+use riskcone_dsl::{ConeProgram, CscMatrix};
+use std::time::{Duration, Instant};
+
+/// Why the loop stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Stop {
+    /// No open node is left.
+    Exhausted,
+    /// The node limit was reached.
+    NodeLimit,
+    /// The deadline passed.
+    TimeLimit,
+    /// A relaxation is unbounded: the program is unbounded if it is feasible at all.
+    Unbounded,
+}
+
+/// The state of one tree search, in the stored minimisation sense.
+struct Tree {
+    open: OpenNodes,
+    incumbent: Option<Candidate>,
+    /// Smallest proven bound of a node closed by its bound or settled by its point.
+    fathomed: f64,
+    /// Smallest inherited bound of a node whose relaxation failed with every integer fixed.
+    unresolved: f64,
+    unresolved_count: u64,
+    nodes: u64,
+    next_id: u64,
+    last_depth: u32,
+}
+
+impl Tree {
+    fn new() -> Self {
+        Tree {
+            open: OpenNodes::new(Node::root()),
+            incumbent: None,
+            fathomed: f64::INFINITY,
+            unresolved: f64::INFINITY,
+            unresolved_count: 0,
+            nodes: 0,
+            next_id: 1,
+            last_depth: 0,
+        }
+    }
+
+    /// Take a candidate if it beats the incumbent; true when it did.
+    fn offer(&mut self, candidate: Option<Candidate>) -> bool {
+        let Some(c) = candidate else { return false };
+        if !c.value.is_finite() || self.incumbent.as_ref().is_some_and(|i| c.value >= i.value) {
+            return false;
+        }
+        self.incumbent = Some(c);
+        self.open.switch_to_best_bound();
+        true
+    }
+
+    fn can_prune(&self, bound: f64, options: &SolveOptions) -> bool {
+        self.incumbent
+            .as_ref()
+            .is_some_and(|inc| prunable(bound, inc.value, options))
+    }
+
+    fn close(&mut self, bound: f64, options: &SolveOptions) {
+        self.fathomed = self.fathomed.min(proven(bound, options));
+    }
+
+    fn push_children(&mut self, children: Vec<Node>, bound: f64) {
+        for mut child in children {
+            child.bound = bound;
+            child.id = self.next_id;
+            self.next_id += 1;
+            self.open.push(child);
+        }
+    }
+
+    /// The best proven bound on the optimum.
+    fn bound(&self) -> f64 {
+        let inc = self.incumbent.as_ref().map_or(f64::INFINITY, |c| c.value);
+        self.open
+            .min_bound()
+            .min(self.fathomed)
+            .min(self.unresolved)
+            .min(inc)
+    }
+
+    /// Apply one evaluation, in batch order.
+    fn apply(&mut self, node: Node, ev: Evaluation, options: &SolveOptions) -> (bool, Option<Stop>) {
+        let improved = self.offer(ev.candidate);
+        self.last_depth = node.depth;
+        if !matches!(ev.outcome, Outcome::TimedOut) {
+            self.nodes += 1;
+        }
+        let stop = match ev.outcome {
+            Outcome::Infeasible => None,
+            Outcome::Unbounded => Some(Stop::Unbounded),
+            Outcome::TimedOut => {
+                self.open.push(node);
+                Some(Stop::TimeLimit)
+            }
+            Outcome::Failed { children } => {
+                if children.is_empty() {
+                    self.unresolved = self.unresolved.min(node.bound);
+                    self.unresolved_count += 1;
+                } else {
+                    self.push_children(children, node.bound);
+                }
+                None
+            }
+            Outcome::Solved { bound, children } => {
+                // A child's region lies inside its parent's, so both bounds hold.
+                let bound = bound.max(node.bound);
+                if children.is_empty() || self.can_prune(bound, options) {
+                    self.close(bound, options);
+                } else {
+                    self.push_children(children, bound);
+                }
+                None
+            }
+        };
+        (improved, stop)
+    }
+
+    fn log_row(&self, sign: f64) -> LogRow {
+        let inc = self.incumbent.as_ref().map(|c| c.value);
+        let bound = self.bound();
+        LogRow {
+            nodes: self.nodes,
+            open: self.open.len(),
+            depth: self.last_depth,
+            incumbent: inc.map(|v| sign * v),
+            bound: bound.is_finite().then_some(sign * bound),
+            gap: inc.filter(|_| bound.is_finite()).map(|v| mip_gap(v, bound)),
+        }
+    }
+}
+
+/// Evaluate a batch of nodes, in parallel when it has more than one; results in batch order,
+/// node `i` always on worker `i`.
+fn evaluate_batch<S: super::relaxation::RelaxationSession>(
+    workers: &mut [Worker<S>],
+    batch: &[Node],
+    ctx: &Context<'_>,
+    pool: Option<&rayon::ThreadPool>,
+) -> Vec<Evaluation> {
+    match pool {
+        Some(pool) if batch.len() > 1 => pool.install(|| {
+            batch
+                .par_iter()
+                .zip(workers.par_iter_mut())
+                .map(|(node, w)| w.evaluate(node, ctx, node.depth == 0))
+                .collect()
+        }),
+        _ => batch
+            .iter()
+            .zip(workers.iter_mut())
+            .map(|(node, w)| w.evaluate(node, ctx, node.depth == 0))
+            .collect(),
+    }
+}
+
+/// Solve `program` by branch and bound with relaxations from `relaxation`.
+pub(crate) fn solve<S: Relaxation>(
+    relaxation: &S,
+    rule: BranchingRule,
+    program: &ConeProgram,
+    options: &SolveOptions,
+) -> Result<Solution, SolverError> {
+    options.validate()?;
+    check_program(program)?;
+    let start = Instant::now();
+    let deadline = options
+        .time_limit
+        .and_then(|t| Duration::try_from_secs_f64(t).ok())
+        .and_then(|d| start.checked_add(d));
+    let (solution, unbounded) = run(relaxation, rule, program, options, start, deadline)?;
+    if !unbounded {
+        return Ok(solution);
+    }
+    // Integers are bounded, so an unbounded relaxation has a recession direction in the
+    // continuous variables alone: the program is unbounded exactly when it is feasible.
+    let mut feasibility = program.clone();
+    feasibility.q.iter_mut().for_each(|v| *v = 0.0);
+    feasibility.p = CscMatrix::zeros(program.n, program.n);
+    feasibility.objective_constant = 0.0;
+    let (found, _) = run(relaxation, rule, &feasibility, options, start, deadline)?;
+    let status = match found.status {
+        Status::Optimal => Status::Unbounded,
+        other => other,
+    };
+    let stats = SolveStats {
+        solve_time_s: start.elapsed().as_secs_f64(),
+        iterations: solution.stats.iterations + found.stats.iterations,
+        nodes: solution.stats.nodes + found.stats.nodes,
+        reduced_accuracy: solution.stats.reduced_accuracy || found.stats.reduced_accuracy,
+    };
+    Ok(Solution::without_point(status, stats))
+}
+
+/// One search; the flag says a relaxation was unbounded (the solution is then meaningless).
+fn run<S: Relaxation>(
+    relaxation: &S,
+    rule: BranchingRule,
+    program: &ConeProgram,
+    options: &SolveOptions,
+    start: Instant,
+    deadline: Option<Instant>,
+) -> Result<(Solution, bool), SolverError> {
+    let prep: Prepared<'_> = match prepare(program, options.int_tol)? {
+        Preparation::Ready(p) => p,
+        Preparation::Infeasible => {
+            let stats = SolveStats {
+                solve_time_s: start.elapsed().as_secs_f64(),
+                ..SolveStats::default()
+            };
+            return Ok((Solution::without_point(Status::Infeasible, stats), false));
+        }
+    };
+    let program = prep.program.as_ref();
+    let sign = program.objective_sign;
+    let branching = Branching::new(program, &prep, rule);
+    let problem = RelaxationProblem {
+        program,
+        rows: &prep.rows,
+        lower: &prep.lower,
+        upper: &prep.upper,
+    };
+    let new_worker = || {
+        relaxation
+            .setup(&problem, options, deadline)
+            .map(|s| Worker::new(s, &prep))
+    };
+    let mut workers = vec![new_worker()?];
+    let threads = options.threads;
+    let pool = if threads > 1 {
+        Some(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| SolverError::Backend {
+                    backend: "BranchAndBound",
+                    message: format!("thread pool: {e}"),
+                })?,
+        )
+    } else {
+        None
+    };
+    let ctx = Context {
+        program,
+        prep: &prep,
+        branching: &branching,
+        options,
+    };
+    let mut log = NodeLog::new(options.verbose, start);
+    log.header(
+        relaxation.name(),
+        prep.rows.len(),
+        branching.groups.len(),
+        threads,
+    );
+
+    let mut tree = Tree::new();
+    if let Some(x0) = &options.initial_solution {
+        let c = initial_incumbent(&mut workers[0], &ctx, x0)?;
+        if tree.offer(c) {
+            log.row(&tree.log_row(sign), true);
+        }
+    }
+
+    let mut batch: Vec<Node> = Vec::with_capacity(threads);
+    let stop = loop {
+        // Best-bound order: the top is the smallest bound, so pruning it may empty the tree.
+        while let Some(b) = tree.open.peek_bound() {
+            if !tree.open.is_best_bound() || !tree.can_prune(b, options) {
+                break;
+            }
+            tree.open.pop();
+            tree.close(b, options);
+        }
+        if tree.open.is_empty() {
+            break Stop::Exhausted;
+        }
+        let budget = options
+            .node_limit
+            .map_or(u64::MAX, |l| l.saturating_sub(tree.nodes));
+        if budget == 0 {
+            break Stop::NodeLimit;
+        }
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            break Stop::TimeLimit;
+        }
+        let want = (threads as u64).min(budget) as usize;
+        while batch.len() < want {
+            let Some(node) = tree.open.pop() else { break };
+            if tree.can_prune(node.bound, options) {
+                tree.close(node.bound, options);
+            } else {
+                batch.push(node);
+            }
+        }
+        if batch.is_empty() {
+            continue;
+        }
+        while workers.len() < batch.len() {
+            workers.push(new_worker()?);
+        }
+        let evaluations = evaluate_batch(&mut workers, &batch, &ctx, pool.as_ref());
+        let mut improved = false;
+        let mut stop = None;
+        for (node, ev) in batch.drain(..).zip(evaluations) {
+            let (better, s) = tree.apply(node, ev, options);
+            improved |= better;
+            stop = stop.or(s);
+        }
+        log.row(&tree.log_row(sign), improved);
+        if let Some(s) = stop {
+            break s;
+        }
+    };
+
+    let bound = tree.bound();
+    let status = match stop {
+        Stop::Unbounded => Status::Unbounded,
+        Stop::NodeLimit => Status::NodeLimit,
+        Stop::TimeLimit => Status::TimeLimit,
+        Stop::Exhausted => match &tree.incumbent {
+            Some(_) if tree.unresolved_count == 0 => Status::Optimal,
+            Some(inc) if inc.value - bound <= allowed_gap(inc.value, options) => Status::Optimal,
+            Some(_) => Status::NumericalError,
+            None if tree.unresolved_count > 0 => Status::NumericalError,
+            None => Status::Infeasible,
+        },
+    };
+    let stats = SolveStats {
+        solve_time_s: start.elapsed().as_secs_f64(),
+        iterations: workers.iter().map(|w| w.iterations).sum(),
+        nodes: tree.nodes,
+        reduced_accuracy: workers.iter().any(|w| w.reduced_accuracy),
+    };
+    let row = tree.log_row(sign);
+    log.summary(status.as_str(), &row, stats.iterations);
+    if matches!(status, Status::Infeasible | Status::Unbounded) {
+        return Ok((
+            Solution::without_point(status, stats),
+            stop == Stop::Unbounded,
+        ));
+    }
+    let finite_bound = bound.is_finite().then_some(bound);
+    let solution = match tree.incumbent {
+        Some(inc) => Solution {
+            status,
+            objective: Some(sign * inc.value),
+            bound: finite_bound.map(|b| sign * b),
+            gap: finite_bound.map(|b| mip_gap(inc.value, b)),
+            x: inc.x,
+            stats,
+        },
+        None => Solution {
+            bound: finite_bound.map(|b| sign * b),
+            ..Solution::without_point(status, stats)
+        },
+    };
+    Ok((solution, false))
+}

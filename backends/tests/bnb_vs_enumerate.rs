@@ -1,0 +1,400 @@
+//! Branch and bound against brute-force enumeration (an independent backend that fixes every
+//! integer assignment by equality rows and solves each with Clarabel) on random small MISOCPs,
+//! plus the limit and infeasibility statuses and branching on one-hot groups.
+
+use proptest::prelude::*;
+use proptest::test_runner::{Config, FileFailurePersistence, RngSeed};
+use riskcone_backends::bnb::{mip_gap, BranchingRule};
+use riskcone_backends::{BranchAndBound, Enumerate, Solution, SolveOptions, Solver, Status};
+use riskcone_dsl::{norm2, AffExpr, ConeProgram, Model, OneHotGroup, QuadExpr, Var};
+use std::time::Instant;
+
+/// A random linear form over all variables plus a constant.
+#[derive(Clone, Debug)]
+struct Form {
+    coefs: Vec<i8>,
+    constant: i8,
+}
+
+/// One random mixed-integer SOCP: variables, rows, cones, objective.
+#[derive(Clone, Debug)]
+struct Spec {
+    continuous: usize,
+    binaries: usize,
+    /// `(lower, width)` of each general integer: `lower..=lower + width`.
+    integers: Vec<(i8, i8)>,
+    /// `form <= 0` (0), `form >= 0` (1), `form == 0` (2); constants are halved.
+    rows: Vec<(Form, u8)>,
+    /// `||(x_1, x_2, ..)|| <= t` with `t` and each `x_i` a form.
+    cones: Vec<(Form, Vec<Form>)>,
+    linear: Vec<i8>,
+    squares: Vec<Form>,
+    maximize: bool,
+}
+
+fn coef() -> impl Strategy<Value = i8> {
+    prop_oneof![2 => Just(0i8), 3 => -3i8..=3]
+}
+
+fn form(nv: usize, constants: std::ops::RangeInclusive<i8>) -> impl Strategy<Value = Form> {
+    (prop::collection::vec(coef(), nv), constants).prop_map(|(coefs, constant)| Form { coefs, constant })
+}
+
+fn spec(max_binaries: usize, max_integers: usize) -> impl Strategy<Value = Spec> {
+    (
+        1usize..=3,
+        0usize..=max_binaries,
+        prop::collection::vec((-2i8..=1, 1i8..=3), 0..=max_integers),
+    )
+        .prop_flat_map(|(continuous, binaries, integers)| {
+            let nv = continuous + binaries + integers.len();
+            let rows = prop::collection::vec((form(nv, -6..=12), prop_oneof![6 => Just(0u8), 3 => Just(1u8), 1 => Just(2u8)]), 1..=4);
+            let cones = prop::collection::vec(
+                (form(nv, 0..=8), prop::collection::vec(form(nv, -3..=3), 1..=2)),
+                0..=2,
+            );
+            let squares = prop::collection::vec(form(nv, -3..=3), 0..=2);
+            (
+                Just(continuous),
+                Just(binaries),
+                Just(integers),
+                rows,
+                cones,
+                prop::collection::vec(coef(), nv),
+                squares,
+                prop::bool::weighted(0.25),
+            )
+        })
+        .prop_map(
+            |(continuous, binaries, integers, rows, cones, linear, squares, maximize)| Spec {
+                continuous,
+                binaries,
+                integers,
+                rows,
+                cones,
+                linear,
+                squares,
+                maximize,
+            },
+        )
+}
+
+fn affine(vars: &[Var], f: &Form, halve: bool) -> AffExpr {
+    let scale = if halve { 0.5 } else { 1.0 };
+    let mut e = AffExpr::from(scale * f64::from(f.constant));
+    for (v, &c) in vars.iter().zip(&f.coefs) {
+        if c != 0 {
+            e += f64::from(c) * *v;
+        }
+    }
+    e
+}
+
+/// Build the program; continuous variables lie in `[-4, 4]`, so nothing is unbounded.
+fn build(s: &Spec) -> ConeProgram {
+    let mut m = Model::new();
+    let mut vars = Vec::new();
+    for i in 0..s.continuous {
+        vars.push(m.add_bounded(&format!("x{i}"), -4.0, 4.0).unwrap());
+    }
+    for i in 0..s.binaries {
+        vars.push(m.add_binary(&format!("z{i}")).unwrap());
+    }
+    for (i, &(lo, w)) in s.integers.iter().enumerate() {
+        let lo = f64::from(lo);
+        vars.push(m.add_integer(&format!("k{i}"), lo, lo + f64::from(w)).unwrap());
+    }
+    for (f, sense) in &s.rows {
+        let e = affine(&vars, f, true);
+        let c = match sense {
+            0 => e.leq(0.0),
+            1 => e.geq(0.0),
+            _ => e.eq_to(0.0),
+        };
+        m.add(c).unwrap();
+    }
+    for (t, xs) in &s.cones {
+        let xs: Vec<AffExpr> = xs.iter().map(|f| affine(&vars, f, false)).collect();
+        m.add(norm2(xs).leq(affine(&vars, t, false))).unwrap();
+    }
+    let lin = affine(
+        &vars,
+        &Form {
+            coefs: s.linear.clone(),
+            constant: 0,
+        },
+        false,
+    );
+    let mut squares = QuadExpr::default();
+    for f in &s.squares {
+        squares = squares + affine(&vars, f, false).square();
+    }
+    if s.maximize {
+        m.maximize(QuadExpr::from(lin) - squares);
+    } else {
+        m.minimize(squares + lin);
+    }
+    m.compile().unwrap()
+}
+
+fn exact() -> SolveOptions {
+    SolveOptions {
+        rel_gap: 1e-9,
+        abs_gap: 1e-9,
+        ..SolveOptions::default()
+    }
+}
+
+/// Same status; same objective to 1e-6 relative; the B&B point feasible and integral.
+fn agree(p: &ConeProgram, bnb: &Solution, all: &Solution) -> Result<(), TestCaseError> {
+    prop_assert_eq!(bnb.status, all.status, "bnb {:?} vs enumerate {:?}", bnb, all);
+    if bnb.status == Status::Optimal {
+        let (a, b) = (bnb.objective.unwrap(), all.objective.unwrap());
+        prop_assert!((a - b).abs() <= 1e-6 * b.abs().max(1.0), "objective {} vs {}", a, b);
+        prop_assert!(p.max_violation(&bnb.x) < 1e-6);
+        for &j in &p.integers {
+            prop_assert_eq!(bnb.x[j], bnb.x[j].round());
+        }
+        prop_assert!((p.objective_value(&bnb.x) - a).abs() < 1e-9 * a.abs().max(1.0));
+    }
+    Ok(())
+}
+
+fn check_case(s: &Spec) -> Result<Status, TestCaseError> {
+    let p = build(s);
+    let all = Enumerate::default().solve(&p, &exact()).unwrap();
+    let bnb = BranchAndBound::new().solve(&p, &exact()).unwrap();
+    agree(&p, &bnb, &all)?;
+    Ok(all.status)
+}
+
+fn config(cases: u32, seed: u64) -> Config {
+    Config {
+        cases,
+        rng_seed: RngSeed::Fixed(seed),
+        max_shrink_iters: 2000,
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
+            "proptest-regressions/bnb_vs_enumerate.txt",
+        ))),
+        ..Config::default()
+    }
+}
+
+proptest! {
+    #![proptest_config(config(1500, 0x5eed_b4b0))]
+    /// Up to 6 binaries and 2 general integers (at most 1024 assignments).
+    #[test]
+    fn bnb_equals_enumeration_small(s in spec(6, 2)) {
+        check_case(&s)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(config(400, 0x5eed_0010))]
+    /// Up to 10 binaries and 2 general integers (at most 16384 assignments): slow, run with
+    /// `cargo test -- --ignored`.
+    #[test]
+    #[ignore]
+    fn bnb_equals_enumeration_large(s in spec(10, 2)) {
+        check_case(&s)?;
+    }
+}
+
+/// The statuses the small property test meets, so the suite is known to cover infeasible
+/// programs as well as optimal ones (counted over the same seeded cases).
+#[test]
+fn random_cases_include_infeasible_ones() {
+    use proptest::strategy::ValueTree;
+    let mut runner = proptest::test_runner::TestRunner::new(config(200, 0x5eed_b4b0));
+    let (mut optimal, mut infeasible) = (0, 0);
+    for _ in 0..200 {
+        let s = spec(6, 2).new_tree(&mut runner).unwrap().current();
+        match Enumerate::default().solve(&build(&s), &exact()).unwrap().status {
+            Status::Optimal => optimal += 1,
+            Status::Infeasible => infeasible += 1,
+            other => panic!("unexpected {other}"),
+        }
+    }
+    assert!(optimal >= 50 && infeasible >= 10, "{optimal} optimal, {infeasible} infeasible");
+}
+
+/// A strongly correlated 0-1 knapsack (values = weights + 10) of 36 items with an SOC on a
+/// continuous slack: hard for branch and bound without cuts (thousands of nodes).
+fn hard_knapsack() -> ConeProgram {
+    let mut m = Model::new();
+    let z = m.add_binary_vector("z", 36).unwrap();
+    let w: Vec<f64> = (0..36).map(|i| f64::from((i * 37 + 11) % 50 + 20)).collect();
+    let cap = 0.5 * w.iter().sum::<f64>() + 0.5;
+    let weight: AffExpr = z.iter().zip(&w).map(|(&zi, &wi)| wi * zi).sum();
+    let value: AffExpr = z.iter().zip(&w).map(|(&zi, &wi)| (wi + 10.0) * zi).sum();
+    let t = m.add_bounded("t", 0.0, 5.0).unwrap();
+    m.add(weight.leq(cap)).unwrap();
+    m.add(norm2(vec![AffExpr::from(z[0]) + z[1], AffExpr::from(z[2]) - 0.5]).leq(t))
+        .unwrap();
+    m.maximize(value - t);
+    m.compile().unwrap()
+}
+
+#[test]
+fn time_limit_returns_the_incumbent_bound_and_gap() {
+    let p = hard_knapsack();
+    let o = SolveOptions {
+        time_limit: Some(0.2),
+        ..exact()
+    };
+    let start = Instant::now();
+    let sol = BranchAndBound::new().solve(&p, &o).unwrap();
+    let elapsed = start.elapsed().as_secs_f64();
+    assert_eq!(sol.status, Status::TimeLimit);
+    assert!(elapsed < 0.2 + 1.0, "took {elapsed} s");
+    let (obj, bound) = (sol.objective.unwrap(), sol.bound.unwrap());
+    // Maximisation: the bound lies above the incumbent; the gap is CPLEX's.
+    assert!(bound >= obj - 1e-9);
+    assert!(p.max_violation(&sol.x) < 1e-6);
+    let gap = (obj - bound).abs() / obj.abs().max(1e-10);
+    assert!((sol.gap.unwrap() - gap).abs() < 1e-12);
+    assert!(sol.gap.unwrap() > 1e-9);
+}
+
+#[test]
+fn node_limit_returns_the_incumbent_bound_and_gap() {
+    let p = hard_knapsack();
+    let o = SolveOptions {
+        node_limit: Some(40),
+        ..exact()
+    };
+    let sol = BranchAndBound::new().solve(&p, &o).unwrap();
+    assert_eq!(sol.status, Status::NodeLimit);
+    assert_eq!(sol.stats.nodes, 40);
+    let (obj, bound) = (sol.objective.unwrap(), sol.bound.unwrap());
+    assert!(bound >= obj - 1e-9);
+    assert!(p.max_violation(&sol.x) < 1e-6);
+    assert_eq!(sol.gap, Some(mip_gap(obj, bound)));
+    // With two threads the limit holds exactly as well.
+    let two = BranchAndBound::new()
+        .solve(&p, &SolveOptions { threads: 2, ..o })
+        .unwrap();
+    assert_eq!((two.status, two.stats.nodes), (Status::NodeLimit, 40));
+}
+
+#[test]
+fn infeasible_programs_are_infeasible_for_both() {
+    // k + j = 2.5 has no integer solution; the relaxation is feasible (parity argument).
+    let mut m = Model::new();
+    let k = m.add_integer("k", -2.0, 3.0).unwrap();
+    let j = m.add_integer("j", 0.0, 4.0).unwrap();
+    let z = m.add_binary_vector("z", 4).unwrap();
+    let x = m.add_bounded("x", -1.0, 1.0).unwrap();
+    m.add((2.0 * k + 2.0 * j + 0.0 * x).eq_to(5.0)).unwrap();
+    m.add((z.expr().sum() + x).leq(2.0)).unwrap();
+    m.minimize(x + k + z[0]);
+    let p = m.compile().unwrap();
+    let bnb = BranchAndBound::new().solve(&p, &exact()).unwrap();
+    let all = Enumerate::default().solve(&p, &exact()).unwrap();
+    assert_eq!((bnb.status, all.status), (Status::Infeasible, Status::Infeasible));
+    assert!(bnb.objective.is_none() && bnb.bound.is_none() && bnb.x.is_empty());
+}
+
+/// Points `p_t` (t = 0..T) near given targets, outside the box `[-1, 1]^2`: per step one
+/// binary per face (`px >= 1`, `px <= -1`, `py >= 1`, `py <= -1`) with Big-M rows
+/// (M = 20) and `sum = 1`; consecutive points within `step` of each other when given. The
+/// one-hot groups are filled in by hand, with the Big-M rows each binary switches.
+fn disjunction(targets: &[(f64, f64)], step: Option<f64>) -> ConeProgram {
+    let big_m = 20.0;
+    let mut m = Model::new();
+    let mut faces = Vec::new();
+    let mut points = Vec::new();
+    for (t, &(cx, cy)) in targets.iter().enumerate() {
+        let px = m.add_bounded(&format!("px{t}"), -10.0, 10.0).unwrap();
+        let py = m.add_bounded(&format!("py{t}"), -10.0, 10.0).unwrap();
+        let z = m.add_binary_vector(&format!("z{t}"), 4).unwrap();
+        let outside = [
+            (AffExpr::from(px), 1.0),
+            (-px, 1.0),
+            (AffExpr::from(py), 1.0),
+            (-py, 1.0),
+        ];
+        for (f, (e, h)) in outside.iter().enumerate() {
+            // e >= h - M (1 - z_f)
+            let label = format!("avoid t{t} f{f}");
+            m.add_named(&label, e.geq(*h - big_m + big_m * z[f])).unwrap();
+        }
+        m.add(z.expr().sum().eq_to(1.0)).unwrap();
+        faces.push(z);
+        points.push((px, py, cx, cy));
+    }
+    if let Some(d) = step {
+        for w in points.windows(2) {
+            let dx = AffExpr::from(w[1].0) - w[0].0;
+            let dy = AffExpr::from(w[1].1) - w[0].1;
+            m.add(norm2(vec![dx, dy]).leq(d)).unwrap();
+        }
+    }
+    let mut obj = QuadExpr::default();
+    for &(px, py, cx, cy) in &points {
+        obj = obj + (px - cx).square() + (py - cy).square();
+    }
+    m.minimize(obj);
+    let mut p = m.compile().unwrap();
+    p.groups = faces
+        .iter()
+        .enumerate()
+        .map(|(t, z)| OneHotGroup {
+            vars: z.iter().map(|v| v.index()).collect(),
+            step: Some(t),
+            obstacle: Some(0),
+            mode: None,
+            rows: (0..4)
+                .map(|f| {
+                    let label = format!("avoid t{t} f{f}");
+                    (0..p.m())
+                        .filter(|&r| p.statements[p.rows[r].statement].label == label)
+                        .collect()
+                })
+                .collect(),
+        })
+        .collect();
+    // Steps in reverse order in the list, so ordering by step is exercised.
+    p.groups.reverse();
+    assert!(p.groups.iter().all(|g| g.rows.iter().all(|r| r.len() == 1)));
+    p
+}
+
+#[test]
+fn group_branching_finds_the_hand_computed_optimum() {
+    // Uncoupled points: each goes to its nearest face. By hand, the squared distances are
+    // min(0.8, 1.2, 0.9, 1.1)^2 = 0.64, min(1.3, 0.7, 0.5, 1.5)^2 = 0.25 and
+    // min(0.4, 1.6, 1.7, 0.3)^2 = 0.09: total 0.98.
+    let p = disjunction(&[(0.2, 0.1), (-0.3, 0.5), (0.6, -0.7)], None);
+    for rule in [BranchingRule::Auto, BranchingRule::MostFractional] {
+        let sol = BranchAndBound::new().branching(rule).solve(&p, &exact()).unwrap();
+        assert_eq!(sol.status, Status::Optimal);
+        assert!((sol.objective.unwrap() - 0.98).abs() < 1e-6, "{rule:?}: {:?}", sol.objective);
+    }
+}
+
+#[test]
+fn group_branching_variable_branching_enumeration_and_threads_agree() {
+    let targets = [(0.2, 0.1), (-0.3, 0.5), (0.6, -0.7), (0.1, 0.3)];
+    let p = disjunction(&targets, Some(1.2));
+    let all = Enumerate::default().solve(&p, &exact()).unwrap();
+    assert_eq!(all.status, Status::Optimal);
+    let want = all.objective.unwrap();
+    let runs = [
+        (BranchingRule::Auto, 1),
+        (BranchingRule::MostFractional, 1),
+        (BranchingRule::Auto, 2),
+        (BranchingRule::MostFractional, 2),
+    ];
+    for (rule, threads) in runs {
+        let o = SolveOptions {
+            threads,
+            ..exact()
+        };
+        let sol = BranchAndBound::new().branching(rule).solve(&p, &o).unwrap();
+        assert_eq!(sol.status, Status::Optimal, "{rule:?}, {threads} threads");
+        let got = sol.objective.unwrap();
+        assert!((got - want).abs() <= 1e-6 * want.max(1.0), "{rule:?}, {threads}: {got} vs {want}");
+        assert!(p.max_violation(&sol.x) < 1e-6);
+    }
+}
