@@ -815,6 +815,32 @@ fn from_plain(raw: &Raw) -> Result<ConeProgram, CbfError> {
             bound_rows[j].upper = r;
         }
     }
+    // A constraint row `x_j + s = u` or `-x_j + s = -l` (s >= 0) is a variable bound written as
+    // a row, which is how riskcone itself writes bounds: record the tightest one per side, so
+    // that branch and bound can move it through `b` alone.
+    let nonneg_end = nonneg_start + cones_nonneg_len(&cones);
+    // One pass over the entries: per row, how many nonzeros and the first one.
+    let mut single: Vec<(usize, usize, f64)> = vec![(0, 0, 0.0); nonneg_end - nonneg_start];
+    for &(r, j, v) in &triplets {
+        if (nonneg_start..nonneg_end).contains(&r) && v != 0.0 {
+            let e = &mut single[r - nonneg_start];
+            e.0 += 1;
+            (e.1, e.2) = (j, v);
+        }
+    }
+    for (k, &(count, j, a)) in single.iter().enumerate() {
+        let r = nonneg_start + k;
+        if count != 1 {
+            continue;
+        }
+        if a == 1.0 && b[r] < variables[j].upper {
+            variables[j].upper = b[r];
+            bound_rows[j].upper = Some(r);
+        } else if a == -1.0 && -b[r] > variables[j].lower {
+            variables[j].lower = -b[r];
+            bound_rows[j].lower = Some(r);
+        }
+    }
     let program = ConeProgram {
         n,
         p: CscMatrix::zeros(n, n),
@@ -1776,4 +1802,15 @@ BCOORD
             let _ = read_cbf_with(&text, &plain_options());
         }
     }
+}
+
+/// Number of rows of the nonnegative cone in a cone list (at most one such cone here).
+fn cones_nonneg_len(cones: &[Cone]) -> usize {
+    cones
+        .iter()
+        .map(|c| match c {
+            Cone::Nonnegative(d) => *d,
+            _ => 0,
+        })
+        .sum()
 }

@@ -1,0 +1,99 @@
+//! `riskcone solve FILE.cbf`: solve any Conic Benchmark Format file.
+
+use clap::{Args, ValueEnum};
+use riskcone_backends::{BranchAndBound, Clarabel, SolveOptions, Solver};
+use riskcone_dsl::cbf::{read_cbf_with, CbfReadOptions};
+use serde::Serialize;
+
+/// Which backend solves.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum Backend {
+    /// Branch and bound over Clarabel (integers allowed).
+    Bnb,
+    /// Clarabel alone (continuous programs).
+    Clarabel,
+}
+
+/// Arguments of `riskcone solve`.
+#[derive(Debug, Args)]
+pub struct SolveArgs {
+    /// The CBF file.
+    pub file: std::path::PathBuf,
+    /// The backend.
+    #[arg(long, value_enum, default_value_t = Backend::Bnb)]
+    pub backend: Backend,
+    /// Time limit in seconds.
+    #[arg(long)]
+    pub time_limit: Option<f64>,
+    /// Relative optimality gap.
+    #[arg(long, default_value_t = 1e-4)]
+    pub gap: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The JSON report.
+#[derive(Debug, Serialize)]
+pub struct SolveReport {
+    /// `optimal`, `infeasible`, `unbounded`, `time_limit`, `node_limit`, `numerical_error`.
+    pub status: String,
+    /// The objective (null when there is no point).
+    pub objective: Option<f64>,
+    /// The proven bound.
+    pub bound: Option<f64>,
+    /// The relative gap.
+    pub gap: Option<f64>,
+    /// Branch-and-bound nodes.
+    pub nodes: u64,
+    /// Wall-clock seconds of the solve.
+    pub solve_time_s: f64,
+    /// Values in CBF variable order.
+    pub x: Vec<f64>,
+}
+
+/// Run the command.
+pub fn run(args: &SolveArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let text = std::fs::read_to_string(&args.file)
+        .map_err(|e| format!("cannot read {}: {e}", args.file.display()))?;
+    // Plain CBF reading, so the variables are exactly the file's (an epigraph variable of a
+    // quadratic objective included).
+    let program = read_cbf_with(
+        &text,
+        &CbfReadOptions {
+            riskcone_comments: false,
+        },
+    )
+    .map_err(|e| format!("{}: {e}", args.file.display()))?;
+    let options = SolveOptions {
+        time_limit: args.time_limit,
+        rel_gap: args.gap,
+        ..SolveOptions::default()
+    };
+    let backend: Box<dyn Solver> = match args.backend {
+        Backend::Bnb => Box::new(BranchAndBound::new()),
+        Backend::Clarabel => Box::new(Clarabel),
+    };
+    let sol = backend.solve(&program, &options)?;
+    let report = SolveReport {
+        status: sol.status.as_str().into(),
+        objective: sol.objective,
+        bound: sol.bound,
+        gap: sol.gap,
+        nodes: sol.stats.nodes,
+        solve_time_s: sol.stats.solve_time_s,
+        x: sol.x.clone(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("status     {}", report.status);
+        let show = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.9}"));
+        println!("objective  {}", show(report.objective));
+        println!("bound      {}", show(report.bound));
+        println!("gap        {}", show(report.gap));
+        println!("nodes      {}", report.nodes);
+        println!("time       {:.6} s", report.solve_time_s);
+    }
+    Ok(())
+}
