@@ -1244,6 +1244,17 @@ fn check_gram(
     Ok(())
 }
 
+/// Number of rows of the nonnegative cone in a cone list (at most one such cone here).
+fn cones_nonneg_len(cones: &[Cone]) -> usize {
+    cones
+        .iter()
+        .map(|c| match c {
+            Cone::Nonnegative(d) => *d,
+            _ => 0,
+        })
+        .sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1804,13 +1815,3 @@ BCOORD
     }
 }
 
-/// Number of rows of the nonnegative cone in a cone list (at most one such cone here).
-fn cones_nonneg_len(cones: &[Cone]) -> usize {
-    cones
-        .iter()
-        .map(|c| match c {
-            Cone::Nonnegative(d) => *d,
-            _ => 0,
-        })
-        .sum()
-}
