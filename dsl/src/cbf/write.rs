@@ -1,15 +1,10 @@
 //! Writing a [`ConeProgram`] as CBF version 3 (see the [module documentation](super)).
 
 use super::{Header, CONTINUATION, MAX_COMMENT_LINE, METADATA_FORMAT, RECORD};
-use crate::linalg::PSD_RELATIVE_TOL;
 use crate::program::{Cone, ConeProgram, CscMatrix};
 use nalgebra::DMatrix;
 use serde::Serialize;
 use std::io::{self, Write};
-
-/// Eigenvalues of a block of `P` below this fraction of the block's largest are round-off and
-/// get no row of the factor `F`.
-const EIGEN_CLIP: f64 = 1e-12;
 
 /// Write `program` as CBF version 3.
 ///
@@ -145,27 +140,17 @@ fn factor_psd(p: &CscMatrix) -> io::Result<Vec<Vec<(usize, f64)>>> {
             dense[(pos(r), pos(c))] = v;
             dense[(pos(c), pos(r))] = v;
         }
-        let scale = dense.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let eig = dense.symmetric_eigen();
-        let max_eig = eig.eigenvalues.max();
-        let min_eig = eig.eigenvalues.min();
-        if min_eig < -PSD_RELATIVE_TOL * scale {
-            return Err(invalid(format!(
-                "cannot write CBF: P is not positive semidefinite (eigenvalue {min_eig:e} in \
-                 the block of columns {:?})",
+        // The crate's one PSD factorisation (P = L L^T, rank-revealing); F = L^T.
+        let l = crate::uncertainty::factor_psd(&dense).map_err(|e| {
+            invalid(format!(
+                "cannot write CBF: P is not positive semidefinite in the block of columns \
+                 {:?}: {e}",
                 &cols[..k.min(8)]
-            )));
-        }
-        let mut order: Vec<usize> = (0..k).collect();
-        order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-        for &e in &order {
-            let lambda = eig.eigenvalues[e];
-            if lambda <= EIGEN_CLIP * max_eig {
-                break;
-            }
-            let s = lambda.sqrt();
+            ))
+        })?;
+        for col in l.column_iter() {
             let row: Vec<(usize, f64)> = (0..k)
-                .map(|i| (cols[i], s * eig.eigenvectors[(i, e)]))
+                .map(|i| (cols[i], col[i]))
                 .filter(|&(_, v)| v != 0.0)
                 .collect();
             if !row.is_empty() {

@@ -73,17 +73,18 @@ fn check_convex(
         dense[(pos(i), pos(j))] = v;
         dense[(pos(j), pos(i))] = v;
     }
-    let scale = dense.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let min_eig = dense.symmetric_eigenvalues().min();
-    if min_eig < -crate::linalg::PSD_RELATIVE_TOL * scale {
-        let why = match sense {
-            ObjectiveSense::Minimize => "minimising a quadratic that is not convex",
-            ObjectiveSense::Maximize => "maximising a quadratic that is not concave",
-        };
-        return Err(ModelError::NotConvex {
-            what: "objective".into(),
-            why: format!("{why} (smallest eigenvalue of P: {min_eig:e})"),
-        });
+    match crate::linalg::check_psd(&dense, "objective") {
+        Err(ModelError::NotPsd { min_eigenvalue, .. }) => {
+            let why = match sense {
+                ObjectiveSense::Minimize => "minimising a quadratic that is not convex",
+                ObjectiveSense::Maximize => "maximising a quadratic that is not concave",
+            };
+            return Err(ModelError::NotConvex {
+                what: "objective".into(),
+                why: format!("{why} (smallest eigenvalue of P: {min_eigenvalue:e})"),
+            });
+        }
+        other => other?,
     }
     Ok(())
 }

@@ -18,7 +18,7 @@ pub use vrate::{
     VrateReport,
 };
 
-use nalgebra::{DMatrix, SymmetricEigen};
+use nalgebra::DMatrix;
 use thiserror::Error;
 
 use crate::planning::PlanningError;
@@ -134,30 +134,28 @@ pub fn psd_factor(cov: &DMatrix<f64>, what: &str) -> Result<DMatrix<f64>, Valida
             what: format!("{what}: covariance"),
         });
     }
-    let scale = cov.amax();
-    let asymmetry = (cov - cov.transpose()).amax();
-    if asymmetry > 1e-9 * scale {
-        return Err(ValidateError::NotSymmetric {
+    // One factorisation for the whole crate: the uncertainty module's (Jacobi eigen-
+    // decomposition, accurate where nalgebra's SymmetricEigen is not), padded with zero
+    // columns to n x n so that every face of a group takes the same z in R^n.
+    use crate::uncertainty::{factor_psd, UncertaintyError};
+    let l = factor_psd(cov).map_err(|e| match e {
+        UncertaintyError::NotPsd { min_eigenvalue, .. } => ValidateError::NotPsd {
             what: what.to_string(),
-            asymmetry,
-        });
-    }
-    let sym = (cov + cov.transpose()) * 0.5;
-    let eig = SymmetricEigen::new(sym);
-    let lmax = eig.eigenvalues.amax();
-    let lmin = eig.eigenvalues.min();
-    if lmin < -1e-9 * lmax {
-        return Err(ValidateError::NotPsd {
+            min_eigenvalue,
+        },
+        UncertaintyError::NotSymmetric { upper, lower, .. } => ValidateError::NotSymmetric {
             what: what.to_string(),
-            min_eigenvalue: lmin,
-        });
-    }
-    let mut l = eig.eigenvectors;
-    for (j, lambda) in eig.eigenvalues.iter().enumerate() {
-        let s = lambda.max(0.0).sqrt();
-        l.column_mut(j).scale_mut(s);
-    }
-    Ok(l)
+            asymmetry: (upper - lower).abs(),
+        },
+        _ => ValidateError::NonFinite {
+            what: format!("{what}: covariance"),
+        },
+    })?;
+    let n = cov.nrows();
+    let mut full = DMatrix::zeros(n, n);
+    full.view_mut((0, 0), (n, l.ncols().min(n)))
+        .copy_from(&l.columns(0, l.ncols().min(n)));
+    Ok(full)
 }
 
 #[cfg(test)]
