@@ -21,6 +21,8 @@
 pub struct ReadmeDoctests;
 
 pub mod cli;
+pub mod planners;
+pub mod plot;
 pub mod scene;
 
 pub use riskcone_backends as backends;

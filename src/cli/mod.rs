@@ -1,6 +1,9 @@
 //! The subcommands of the `riskcone` command-line tool, one file each.
 
 pub mod bounds;
+pub mod plan;
+pub mod scene;
+pub mod table;
 
 use clap::{Parser, Subcommand};
 
@@ -18,11 +21,20 @@ pub struct Cli {
 pub enum Command {
     /// Print the constants of Lemma 1 and Theorem 1 (Gamma, r1, r2, C1, C2).
     Bounds(bounds::BoundsArgs),
+    /// Build and solve one planner of the paper's Table I on a scene.
+    Plan(plan::PlanArgs),
+    /// Run every planner, check each plan by Monte Carlo, print Table I.
+    Table(table::TableArgs),
+    /// Write a built-in synthetic intersection scene.
+    Scene(scene::SceneArgs),
 }
 
 /// Run a parsed command line. Errors are printed by `main` with a non-zero exit.
 pub fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     match cli.command {
         Command::Bounds(args) => bounds::run(&args),
+        Command::Plan(args) => plan::run(&args),
+        Command::Table(args) => table::run(&args),
+        Command::Scene(args) => scene::run(&args),
     }
 }

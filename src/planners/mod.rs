@@ -1,0 +1,355 @@
+//! The planners of the paper's Table I on a [`Scene`], built with the riskcone API only.
+//!
+//! [`build`] turns a scene, a [`Method`] and [`PlannerOptions`] into a compiled [`Planner`];
+//! [`solve`] runs a backend on it and gives a [`PlanResult`]; [`montecarlo::evaluate`] checks a
+//! plan by the paper's VRate and by the joint collision probability (SPEC.md section 4).
+//!
+//! The pieces, one job each:
+//! - [`ego`]: the ego's double integrator, the authors' diamond limits and the objective;
+//! - [`obstacles`]: per (obstacle, step) the uncertain polytope of face coefficients, estimated
+//!   from the sampled poses (chance and CVaR planners) or the scenario box (Ahn et al.);
+//! - [`solve`](mod@solve): solve and read the plan back in world coordinates;
+//! - [`montecarlo`]: VRate, penetration depth, collision probability.
+//!
+//! ```no_run
+//! use riskcone::planners::{build, solve, default_solver, Method, PlannerOptions};
+//! use riskcone::scene::{synthetic, Scene};
+//! let scene = synthetic::generate(0, &Default::default()).unwrap();
+//! let planner = build(&scene, Method::Mta, &PlannerOptions::default()).unwrap();
+//! let result = solve(&planner, &*default_solver(), &Default::default()).unwrap();
+//! println!("{} cost {:?}", result.method, result.cost);
+//! ```
+
+pub mod ego;
+pub mod montecarlo;
+pub mod obstacles;
+pub mod solve;
+
+pub use solve::{default_solve_options, default_solver, solve, PlanResult};
+
+use std::time::Instant;
+
+use nalgebra::Vector2;
+use riskcone_backends::LpBounds;
+use riskcone_dsl::planning::{FaceConvention, Frame};
+use riskcone_dsl::risk::{BigM, JointAllocation, MeanBound, MomentBeta, Moments, RiskKind};
+use riskcone_dsl::{ConeProgram, Model, ModelError, Trajectory};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::scene::{Scene, SceneError};
+
+/// Errors of building, solving or evaluating a planner.
+#[derive(Debug, Error)]
+pub enum PlannerError {
+    /// The scene is inconsistent.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// The model could not be built or compiled.
+    #[error("model: {0}")]
+    Model(#[from] ModelError),
+    /// Face geometry failed (bad pose, no samples).
+    #[error("geometry: {0}")]
+    Planning(#[from] riskcone_dsl::planning::PlanningError),
+    /// Moments could not be estimated.
+    #[error("moments: {0}")]
+    Uncertainty(#[from] riskcone_dsl::uncertainty::UncertaintyError),
+    /// A risk constant is undefined (beta outside (0, 1)).
+    #[error("risk constants: {0}")]
+    Constants(#[from] riskcone_dsl::risk::ConstantsError),
+    /// The backend could not run.
+    #[error("solver: {0}")]
+    Solver(#[from] riskcone_backends::SolverError),
+    /// Monte Carlo validation failed.
+    #[error("validation: {0}")]
+    Validate(#[from] riskcone_dsl::validate::ValidateError),
+    /// The scene's dynamics are not the planar double integrator the planners need.
+    #[error("scene dynamics: {0}")]
+    Dynamics(String),
+}
+
+/// The planners of Table I (SPEC.md section 4).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Chance constraints, estimated moments trusted.
+    Mta,
+    /// Chance constraints, moments robustified (Theorem 1).
+    Mra,
+    /// CVaR constraints, estimated moments trusted.
+    Cvar,
+    /// CVaR constraints, moments robustified.
+    Cvarr,
+    /// The scenario approach of Ahn et al. 2022: avoid the box holding every sampled rectangle.
+    Scenario,
+}
+
+impl Method {
+    /// All five, in the order of Table I.
+    pub const ALL: [Method; 5] = [
+        Method::Mta,
+        Method::Mra,
+        Method::Cvar,
+        Method::Cvarr,
+        Method::Scenario,
+    ];
+
+    /// The paper's name (`MTA`, `MRA`, `CVaR`, `CVaRR`, `Scenario`), also the key of the scene
+    /// file's `paper_table_1`.
+    pub fn paper_name(self) -> &'static str {
+        match self {
+            Method::Mta => "MTA",
+            Method::Mra => "MRA",
+            Method::Cvar => "CVaR",
+            Method::Cvarr => "CVaRR",
+            Method::Scenario => "Scenario",
+        }
+    }
+
+    /// Chance or CVaR (`None` for the scenario approach, which has no risk level).
+    pub fn kind(self) -> Option<RiskKind> {
+        match self {
+            Method::Mta | Method::Mra => Some(RiskKind::Chance),
+            Method::Cvar | Method::Cvarr => Some(RiskKind::Cvar),
+            Method::Scenario => None,
+        }
+    }
+
+    /// Whether the moments are robustified (MRA, CVaRR).
+    pub fn is_robust(self) -> bool {
+        matches!(self, Method::Mra | Method::Cvarr)
+    }
+}
+
+/// Where `q(x_t) = [p; 1]` lives, i.e. the coordinates the face moments are estimated in.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum QFrame {
+    /// [`QFrame::Start`] for the one-dimensional mean bound, [`QFrame::World`] for the
+    /// n-dimensional one (as the paper used it).
+    #[default]
+    Auto,
+    /// World axes centred at the ego's start (SPEC "Numerics"): exactly equivalent to world
+    /// coordinates for everything but the n-dimensional mean bound, and well scaled.
+    Start,
+    /// World coordinates (about 1e3 m from the origin in scene 1).
+    World,
+    /// The ego frame (rotated and centred at the start).
+    Ego,
+}
+
+/// Settings of [`build`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlannerOptions {
+    /// Pool all modes of a vehicle into one mode before estimating (the paper's unimodal
+    /// variant). Default false.
+    pub unimodal: bool,
+    /// The mean bound of the robust planners (MRA, CVaRR); ignored by the others. Default
+    /// [`MeanBound::OneDim`].
+    #[serde(with = "mean_bound_serde")]
+    pub mean_bound: MeanBound,
+    /// How faces are built from sampled poses. Default [`FaceConvention::Authors`], the
+    /// convention of the scene file's `faces` field, which made the paper's Table I. The
+    /// scenario box is always built from true footprints (as the authors' code builds it).
+    pub faces: FaceConvention,
+    /// The coordinates of `q`. Default [`QFrame::Auto`].
+    pub frame: QFrame,
+}
+
+impl Default for PlannerOptions {
+    fn default() -> Self {
+        Self {
+            unimodal: false,
+            mean_bound: MeanBound::OneDim,
+            faces: FaceConvention::Authors,
+            frame: QFrame::Auto,
+        }
+    }
+}
+
+mod mean_bound_serde {
+    use riskcone_dsl::risk::MeanBound;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(m: &MeanBound, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(super::mean_bound_name(*m))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<MeanBound, D::Error> {
+        match String::deserialize(d)?.as_str() {
+            "1d" => Ok(MeanBound::OneDim),
+            "nd" => Ok(MeanBound::NDim),
+            other => Err(serde::de::Error::custom(format!(
+                "mean bound '{other}': expected '1d' or 'nd'"
+            ))),
+        }
+    }
+}
+
+/// `1d` or `nd`, as the command line spells them.
+pub fn mean_bound_name(m: MeanBound) -> &'static str {
+    match m {
+        MeanBound::OneDim => "1d",
+        MeanBound::NDim => "nd",
+    }
+}
+
+/// `authors` or `footprint`, as the command line spells them.
+pub fn faces_name(f: FaceConvention) -> &'static str {
+    match f {
+        FaceConvention::Authors => "authors",
+        FaceConvention::Footprint => "footprint",
+    }
+}
+
+impl PlannerOptions {
+    /// The frame actually used: [`QFrame::Auto`] resolved by the mean bound (world coordinates
+    /// for the n-dimensional bound of a robust method, start-centred otherwise).
+    pub fn resolved_frame(&self, method: Method) -> QFrame {
+        match self.frame {
+            QFrame::Auto if method.is_robust() && self.mean_bound == MeanBound::NDim => {
+                QFrame::World
+            }
+            QFrame::Auto => QFrame::Start,
+            f => f,
+        }
+    }
+}
+
+/// A compiled planner: the model, the ego trajectory's handles, the program and its size.
+#[derive(Debug, Clone)]
+pub struct Planner {
+    /// Which planner.
+    pub method: Method,
+    /// Its options.
+    pub options: PlannerOptions,
+    /// The model as built.
+    pub model: Model,
+    /// Handles of the ego states (ego frame) and inputs.
+    pub trajectory: Trajectory,
+    /// The compiled program (Big-M derived from LP bounds, capped by the scene's M).
+    pub program: ConeProgram,
+    /// Seconds spent building and compiling.
+    pub compile_time_s: f64,
+    /// Binary variables of the program.
+    pub binaries: usize,
+    /// Rows of the program.
+    pub rows: usize,
+    /// The ego frame (`world = rot * p + p0`), to map the plan to the world.
+    pub ego_frame: Frame,
+    /// Risk events (obstacle, step pairs) of the joint statement.
+    pub events: usize,
+}
+
+/// The frame of `q`'s coordinates: local point `p_q = frame.to_local(p_world)`.
+pub(crate) fn q_frame(scene: &Scene, frame: QFrame) -> Frame {
+    match frame {
+        QFrame::World => Frame::identity(),
+        QFrame::Ego => scene.ego_frame(),
+        QFrame::Auto | QFrame::Start => scene.start_frame(),
+    }
+}
+
+/// Builds the model of `method` on `scene` and compiles it with Big-M from LP bounds
+/// (`BigM::Tightest(scene.risk.big_m)`: per row the smaller of the derived M and the scene's).
+///
+/// The model: ego double integrator from the scene in the ego frame, the authors' diamond limits
+/// on velocity and input, objective `py_T^2 + vx_T^2 + vy_T^2 - px_T`, and one joint
+/// avoidance statement over every (obstacle, step) event with `eps = scene.risk.epsilon` split
+/// uniformly (`eps / (T J)`). The scenario planner uses deterministic boxes instead.
+///
+/// Errors: an inconsistent scene, dynamics that are not 4 states and 2 inputs, too few samples
+/// in a mode to estimate moments, a model or compile error.
+pub fn build(
+    scene: &Scene,
+    method: Method,
+    options: &PlannerOptions,
+) -> Result<Planner, PlannerError> {
+    let start = Instant::now();
+    scene.validate()?;
+    let mut model = Model::new();
+    let trajectory = ego::add_ego(&mut model, scene)?;
+    let frame_kind = options.resolved_frame(method);
+    let frame = q_frame(scene, frame_kind);
+    let ego_frame = scene.ego_frame();
+    // q(x_t) = [p_q; 1] with p_q the ego position in the q frame: p_world = R_e p_ego + o_e,
+    // p_q = R_q^T (p_world - o_q), affine in the state.
+    let to_q = frame.rotation.transpose() * ego_frame.rotation;
+    let offset: Vector2<f64> = frame.rotation.transpose() * (ego_frame.origin - frame.origin);
+    let q_of = |t: usize| -> riskcone_dsl::VecExpr {
+        let x = trajectory.x(t);
+        let px = &x[0];
+        let py = &x[1];
+        vec![
+            to_q[(0, 0)] * px + to_q[(0, 1)] * py + offset.x,
+            to_q[(1, 0)] * px + to_q[(1, 1)] * py + offset.y,
+            1.0.into(),
+        ]
+        .into()
+    };
+    let events = obstacles::events(scene, method, options, &frame, q_of)?;
+    let n_events = events.len();
+    let eps = scene.risk.epsilon;
+    let (kind, moments) = match method.kind() {
+        Some(kind) if method.is_robust() => (
+            kind,
+            Moments::Robust {
+                beta: MomentBeta::split(scene.risk.beta)?,
+                mean_bound: options.mean_bound,
+            },
+        ),
+        Some(kind) => (kind, Moments::Trusted),
+        // Deterministic faces: the cone term vanishes whatever Gamma is.
+        None => (RiskKind::Chance, Moments::Trusted),
+    };
+    model.joint_avoid(
+        &format!("avoid ({})", method.paper_name()),
+        events,
+        eps,
+        JointAllocation::Uniform,
+        kind,
+        moments,
+        BigM::Tightest(scene.risk.big_m),
+    )?;
+    let program = model.compile_with(&LpBounds)?;
+    Ok(Planner {
+        method,
+        options: *options,
+        binaries: program.num_binaries(),
+        rows: program.m(),
+        model,
+        trajectory,
+        program,
+        compile_time_s: start.elapsed().as_secs_f64(),
+        ego_frame,
+        events: n_events,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_resolution() {
+        let nd = PlannerOptions {
+            mean_bound: MeanBound::NDim,
+            ..Default::default()
+        };
+        assert_eq!(nd.resolved_frame(Method::Mra), QFrame::World);
+        assert_eq!(nd.resolved_frame(Method::Mta), QFrame::Start);
+        assert_eq!(
+            PlannerOptions::default().resolved_frame(Method::Cvarr),
+            QFrame::Start
+        );
+        let ego = PlannerOptions {
+            frame: QFrame::Ego,
+            ..nd
+        };
+        assert_eq!(ego.resolved_frame(Method::Mra), QFrame::Ego);
+    }
+}

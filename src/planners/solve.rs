@@ -1,0 +1,101 @@
+//! Solving a [`Planner`] and reading the plan back in world coordinates.
+
+use nalgebra::Vector2;
+use riskcone_backends::{Clarabel, SolveOptions, Solver, Status};
+use serde::{Deserialize, Serialize};
+
+use super::{faces_name, mean_bound_name, Planner, PlannerError};
+
+/// What one solve of a planner gives (the `--json` object of `riskcone plan`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanResult {
+    /// The paper's name of the method (`MTA`, `MRA`, `CVaR`, `CVaRR`, `Scenario`).
+    pub method: String,
+    /// Whether the modes were pooled.
+    pub unimodal: bool,
+    /// `1d` or `nd`.
+    pub mean_bound: String,
+    /// `authors` or `footprint`.
+    pub faces: String,
+    /// `optimal`, `infeasible`, `time_limit`, ...
+    pub status: String,
+    /// The objective `py_T^2 + vx_T^2 + vy_T^2 - px_T` (None without a point).
+    pub cost: Option<f64>,
+    /// The solver's relative gap, when known.
+    pub gap: Option<f64>,
+    /// Branch-and-bound nodes.
+    pub nodes: u64,
+    /// Seconds in the solver.
+    pub solve_time_s: f64,
+    /// Seconds building and compiling the model.
+    pub compile_time_s: f64,
+    /// Binary variables.
+    pub binaries: usize,
+    /// Rows of the cone program.
+    pub rows: usize,
+    /// The plan's world positions at steps `0..=T`: `(xs, ys)`; empty without a point.
+    pub trajectory_world: (Vec<f64>, Vec<f64>),
+    /// The final ego-frame state `(px, py, vx, vy)` at `T`; empty without a point. Optimal
+    /// plans are not unique before the last step, so compare this and the cost.
+    pub final_state: Vec<f64>,
+}
+
+/// The backend the command line and the tests use: branch and bound over Clarabel.
+pub fn default_solver() -> Box<dyn Solver> {
+    Box::new(Clarabel)
+}
+
+/// Options of [`default_solver`] for a relative gap and time limit: integers relaxed while the
+/// backend cannot branch.
+pub fn default_solve_options(rel_gap: f64, time_limit: Option<f64>) -> SolveOptions {
+    SolveOptions {
+        rel_gap,
+        time_limit,
+        relax_integers: true,
+        ..SolveOptions::default()
+    }
+}
+
+/// Solves the planner's program with `backend` and reads the plan back.
+///
+/// Errors: the backend could not run (an infeasible model is a status, not an error).
+pub fn solve(
+    planner: &Planner,
+    backend: &dyn Solver,
+    options: &SolveOptions,
+) -> Result<PlanResult, PlannerError> {
+    let sol = backend.solve(&planner.program, options)?;
+    let traj = &planner.trajectory;
+    let horizon = traj.horizon();
+    let (mut xs, mut ys, mut final_state) = (Vec::new(), Vec::new(), Vec::new());
+    let usable = sol.has_point()
+        && matches!(
+            sol.status,
+            Status::Optimal | Status::TimeLimit | Status::NodeLimit
+        );
+    if usable {
+        for t in 0..=horizon {
+            let x = sol.eval_vec(traj.x(t));
+            let w = planner.ego_frame.to_world(&Vector2::new(x[0], x[1]));
+            xs.push(w.x);
+            ys.push(w.y);
+        }
+        final_state = sol.eval_vec(traj.x(horizon)).iter().copied().collect();
+    }
+    Ok(PlanResult {
+        method: planner.method.paper_name().to_string(),
+        unimodal: planner.options.unimodal,
+        mean_bound: mean_bound_name(planner.options.mean_bound).to_string(),
+        faces: faces_name(planner.options.faces).to_string(),
+        status: sol.status.as_str().to_string(),
+        cost: if usable { sol.objective } else { None },
+        gap: sol.gap,
+        nodes: sol.stats.nodes,
+        solve_time_s: sol.stats.solve_time_s,
+        compile_time_s: planner.compile_time_s,
+        binaries: planner.binaries,
+        rows: planner.rows,
+        trajectory_world: (xs, ys),
+        final_state,
+    })
+}
