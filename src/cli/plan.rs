@@ -157,8 +157,10 @@ fn write_cbf(
     program: &riskcone_dsl::ConeProgram,
     path: &Path,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let _ = (program, path);
-    Err("--cbf needs the CBF writer (riskcone_dsl::cbf), not in this build yet".into())
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
+    riskcone_dsl::cbf::write_cbf(program, &mut out)?;
+    std::io::Write::flush(&mut out)?;
+    Ok(())
 }
 
 fn print_text(r: &PlanResult) {
