@@ -107,6 +107,7 @@ pub fn options(args: &PlanArgs) -> PlannerOptions {
         mean_bound: args.mean_bound.into(),
         faces: args.faces.into(),
         frame: args.frame,
+        user_big_m: None,
     }
 }
 

@@ -158,6 +158,11 @@ pub struct PlannerOptions {
     pub faces: FaceConvention,
     /// The coordinates of `q`. Default [`QFrame::Auto`].
     pub frame: QFrame,
+    /// A Big-M for every row, used as given (`BigM::User`), instead of the default per-row
+    /// smaller of the derived M and the scene's (`BigM::Tightest(scene.risk.big_m)`). For
+    /// checking the derived constants. Default None.
+    #[serde(default)]
+    pub user_big_m: Option<f64>,
 }
 
 impl Default for PlannerOptions {
@@ -167,6 +172,7 @@ impl Default for PlannerOptions {
             mean_bound: MeanBound::OneDim,
             faces: FaceConvention::Authors,
             frame: QFrame::Auto,
+            user_big_m: None,
         }
     }
 }
@@ -313,7 +319,9 @@ pub fn build(
         JointAllocation::Uniform,
         kind,
         moments,
-        BigM::Tightest(scene.risk.big_m),
+        options
+            .user_big_m
+            .map_or(BigM::Tightest(scene.risk.big_m), BigM::User),
     )?;
     let program = model.compile_with(&LpBounds)?;
     Ok(Planner {

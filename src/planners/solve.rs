@@ -1,7 +1,7 @@
 //! Solving a [`Planner`] and reading the plan back in world coordinates.
 
 use nalgebra::Vector2;
-use riskcone_backends::{Clarabel, SolveOptions, Solver, Status};
+use riskcone_backends::{BranchAndBound, SolveOptions, Solver, Status};
 use serde::{Deserialize, Serialize};
 
 use super::{faces_name, mean_bound_name, Planner, PlannerError};
@@ -42,16 +42,14 @@ pub struct PlanResult {
 
 /// The backend the command line and the tests use: branch and bound over Clarabel.
 pub fn default_solver() -> Box<dyn Solver> {
-    Box::new(Clarabel)
+    Box::new(BranchAndBound::new())
 }
 
-/// Options of [`default_solver`] for a relative gap and time limit: integers relaxed while the
-/// backend cannot branch.
+/// Options of [`default_solver`] for a relative gap and time limit.
 pub fn default_solve_options(rel_gap: f64, time_limit: Option<f64>) -> SolveOptions {
     SolveOptions {
         rel_gap,
         time_limit,
-        relax_integers: true,
         ..SolveOptions::default()
     }
 }

@@ -60,7 +60,7 @@ pub fn scene_svg(scene: &Scene, plans: &[(String, &PlanResult)]) -> String {
             pts.push(Vector2::new(*x, *y));
         }
     }
-    let mut canvas = Canvas::fit(&pts, 960.0, 720.0, 4.0);
+    let mut canvas = Canvas::fit(&pts, 1200.0, 720.0, 4.0, 300.0);
     canvas.axes();
     // Obstacles: thinned samples and mean rectangles, one colour per (obstacle, mode).
     let mut legend: Vec<(String, Style)> = Vec::new();

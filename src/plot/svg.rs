@@ -58,6 +58,7 @@ pub struct Canvas {
     width: f64,
     height: f64,
     margin: f64,
+    right: f64,
     min: Vector2<f64>,
     max: Vector2<f64>,
     scale: f64,
@@ -71,8 +72,8 @@ fn escape(text: &str) -> String {
 
 impl Canvas {
     /// A canvas of `width x height` pixels showing every point of `pts` with `pad` metres
-    /// around, at one scale for both axes.
-    pub fn fit(pts: &[Vector2<f64>], width: f64, height: f64, pad: f64) -> Self {
+    /// around, at one scale for both axes, with a panel of `right` pixels for the legend.
+    pub fn fit(pts: &[Vector2<f64>], width: f64, height: f64, pad: f64, right: f64) -> Self {
         let mut min = Vector2::repeat(f64::INFINITY);
         let mut max = Vector2::repeat(f64::NEG_INFINITY);
         for p in pts.iter().filter(|p| p.x.is_finite() && p.y.is_finite()) {
@@ -86,11 +87,12 @@ impl Canvas {
         min -= Vector2::repeat(pad);
         max += Vector2::repeat(pad);
         let margin = 60.0;
-        let scale = ((width - 2.0 * margin) / (max.x - min.x))
+        let plot_w = width - 2.0 * margin - right;
+        let scale = (plot_w / (max.x - min.x))
             .min((height - 2.0 * margin) / (max.y - min.y));
         // Centre the extent in the drawing area.
         let extra = Vector2::new(
-            ((width - 2.0 * margin) / scale - (max.x - min.x)) / 2.0,
+            (plot_w / scale - (max.x - min.x)) / 2.0,
             ((height - 2.0 * margin) / scale - (max.y - min.y)) / 2.0,
         );
         Self {
@@ -98,6 +100,7 @@ impl Canvas {
             width,
             height,
             margin,
+            right,
             min: min - extra,
             max: max + extra,
             scale,
@@ -162,7 +165,7 @@ impl Canvas {
 
     /// The frame of the plot with ticks and labels in metres on both axes.
     pub fn axes(&mut self) {
-        let (w, h, m) = (self.width, self.height, self.margin);
+        let (w, h, m) = (self.width - self.right, self.height, self.margin);
         let _ = writeln!(
             self.body,
             r##"<rect x="{m}" y="{m}" width="{}" height="{}" fill="none" stroke="#444" stroke-width="1"/>"##,
@@ -203,9 +206,9 @@ impl Canvas {
         );
     }
 
-    /// A legend box in the top-left corner of the plot area.
+    /// A legend box in the panel right of the plot area.
     pub fn legend(&mut self, entries: &[(String, Style)]) {
-        let (x0, y0) = (self.margin + 10.0, self.margin + 10.0);
+        let (x0, y0) = (self.width - self.right - self.margin + 15.0, self.margin);
         let longest = entries.iter().map(|(l, _)| l.len()).max().unwrap_or(0) as f64;
         let _ = writeln!(
             self.body,
@@ -238,7 +241,7 @@ impl Canvas {
 
     /// A title above the plot.
     pub fn title(&mut self, text: &str) {
-        let (w, m) = (self.width, self.margin);
+        let (w, m) = (self.width - self.right, self.margin);
         self.text(w / 2.0, m - 20.0, 15.0, "middle", text);
     }
 
@@ -279,7 +282,13 @@ mod tests {
 
     #[test]
     fn world_to_pixels_flips_y_and_escapes_text() {
-        let c = Canvas::fit(&[Vector2::new(0.0, 0.0), Vector2::new(10.0, 10.0)], 200.0, 200.0, 0.0);
+        let c = Canvas::fit(
+            &[Vector2::new(0.0, 0.0), Vector2::new(10.0, 10.0)],
+            300.0,
+            200.0,
+            0.0,
+            100.0,
+        );
         // 80 px of drawing area for 10 m: (0, 0) is the bottom-left corner of the area.
         assert_eq!(c.px(&Vector2::new(0.0, 0.0)), (60.0, 140.0));
         assert_eq!(c.px(&Vector2::new(10.0, 10.0)), (140.0, 60.0));
