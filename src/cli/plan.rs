@@ -7,8 +7,7 @@ use riskcone_dsl::planning::FaceConvention;
 use riskcone_dsl::risk::MeanBound;
 
 use crate::planners::{
-    build, default_solve_options, default_solver, solve, Method, PlanResult, PlannerOptions,
-    QFrame,
+    build, default_solve_options, default_solver, solve, Method, PlanResult, PlannerOptions, QFrame,
 };
 use crate::scene::{synthetic, Scene};
 
@@ -184,7 +183,13 @@ fn print_text(r: &PlanResult) {
             s[0], s[1], s[2], s[3]
         );
         println!("plan (world)");
-        for (t, (x, y)) in r.trajectory_world.0.iter().zip(&r.trajectory_world.1).enumerate() {
+        for (t, (x, y)) in r
+            .trajectory_world
+            .0
+            .iter()
+            .zip(&r.trajectory_world.1)
+            .enumerate()
+        {
             println!("  t={t}  {x:.3}  {y:.3}");
         }
     }

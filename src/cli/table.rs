@@ -171,7 +171,13 @@ pub fn compute(
     let mut rows = Vec::new();
     for r in &plans {
         let report: Option<McReport> = if r.cost.is_some() {
-            Some(evaluate(scene, &groups, &r.trajectory_world, &mc, Some(&tick))?)
+            Some(evaluate(
+                scene,
+                &groups,
+                &r.trajectory_world,
+                &mc,
+                Some(&tick),
+            )?)
         } else {
             None
         };

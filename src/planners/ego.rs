@@ -11,11 +11,8 @@ use crate::scene::{CoupledLimits, Scene};
 /// `s`, bound `b` and offset `o` (the scene's `coupled_limits.about`):
 /// `v_y - s v_x <= -o`, `-v_y + s v_x <= b`, `v_y + s v_x <= b`, `-v_y - s v_x <= -o`.
 pub fn diamond(slope: f64, bound: f64, offset: f64) -> (DMatrix<f64>, DVector<f64>) {
-    let h_mat = DMatrix::from_row_slice(
-        4,
-        2,
-        &[-slope, 1.0, slope, -1.0, slope, 1.0, -slope, -1.0],
-    );
+    let h_mat =
+        DMatrix::from_row_slice(4, 2, &[-slope, 1.0, slope, -1.0, slope, 1.0, -slope, -1.0]);
     let h = DVector::from_row_slice(&[-offset, bound, bound, -offset]);
     (h_mat, h)
 }

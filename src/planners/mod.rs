@@ -69,9 +69,7 @@ pub enum PlannerError {
 }
 
 /// The planners of Table I (SPEC.md section 4).
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
     /// Chance constraints, estimated moments trusted.

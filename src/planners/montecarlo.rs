@@ -17,8 +17,8 @@
 use nalgebra::Vector2;
 use riskcone_dsl::planning::{face_samples, FaceConvention, Pose};
 use riskcone_dsl::validate::{
-    collision_probability, vrate, CollisionOptions, EgoPlan, FaceGaussian, FaceGroup,
-    FutureSource, Progress, ValidateError, VrateOptions,
+    collision_probability, vrate, CollisionOptions, EgoPlan, FaceGaussian, FaceGroup, FutureSource,
+    Progress, ValidateError, VrateOptions,
 };
 use serde::{Deserialize, Serialize};
 

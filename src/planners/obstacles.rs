@@ -88,7 +88,12 @@ pub fn scenario_boxes(
 ) -> Result<Vec<ScenarioBox>, PlannerError> {
     mode_poses(scene, j, t, unimodal)?
         .iter()
-        .map(|(_, p)| Ok(ScenarioBox::from_samples(&scene.other_vehicle_rectangle(), p)?))
+        .map(|(_, p)| {
+            Ok(ScenarioBox::from_samples(
+                &scene.other_vehicle_rectangle(),
+                p,
+            )?)
+        })
         .collect()
 }
 

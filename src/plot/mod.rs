@@ -26,7 +26,9 @@ const THIN: usize = 40;
 
 fn mean_pose(poses: &[Pose]) -> Pose {
     let n = poses.len().max(1) as f64;
-    let (x, y) = poses.iter().fold((0.0, 0.0), |(x, y), p| (x + p.x, y + p.y));
+    let (x, y) = poses
+        .iter()
+        .fold((0.0, 0.0), |(x, y), p| (x + p.x, y + p.y));
     let (s, c) = poses
         .iter()
         .fold((0.0, 0.0), |(s, c), p| (s + p.yaw.sin(), c + p.yaw.cos()));

@@ -88,8 +88,7 @@ impl Canvas {
         max += Vector2::repeat(pad);
         let margin = 60.0;
         let plot_w = width - 2.0 * margin - right;
-        let scale = (plot_w / (max.x - min.x))
-            .min((height - 2.0 * margin) / (max.y - min.y));
+        let scale = (plot_w / (max.x - min.x)).min((height - 2.0 * margin) / (max.y - min.y));
         // Centre the extent in the drawing area.
         let extra = Vector2::new(
             (plot_w / scale - (max.x - min.x)) / 2.0,
