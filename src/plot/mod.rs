@@ -15,8 +15,9 @@ use crate::scene::Scene;
 use svg::{Canvas, Style};
 
 /// Colours of the obstacles' modes (obstacle-major), then of the plans.
-const MODE_COLOURS: [&str; 6] = [
-    "#7f7f7f", "#bcbd22", "#17becf", "#8c564b", "#e377c2", "#9467bd",
+const MODE_COLOURS: [&str; 9] = [
+    "#7f7f7f", "#bcbd22", "#17becf", "#8c564b", "#e377c2", "#9467bd", "#c49c94", "#98df8a",
+    "#aec7e8",
 ];
 const PLAN_COLOURS: [&str; 8] = [
     "#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#000000", "#9467bd", "#8c564b", "#17becf",
