@@ -2,6 +2,9 @@
 
 pub mod bounds;
 pub mod solve;
+pub mod plan;
+pub mod scene;
+pub mod table;
 
 use clap::{Parser, Subcommand};
 
@@ -21,6 +24,12 @@ pub enum Command {
     Bounds(bounds::BoundsArgs),
     /// Solve a Conic Benchmark Format (CBF) file.
     Solve(solve::SolveArgs),
+    /// Build and solve one planner of the paper's Table I on a scene.
+    Plan(plan::PlanArgs),
+    /// Run every planner, check each plan by Monte Carlo, print Table I.
+    Table(table::TableArgs),
+    /// Write a built-in synthetic intersection scene.
+    Scene(scene::SceneArgs),
 }
 
 /// Run a parsed command line. Errors are printed by `main` with a non-zero exit.
@@ -28,5 +37,8 @@ pub fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     match cli.command {
         Command::Bounds(args) => bounds::run(&args),
         Command::Solve(args) => solve::run(&args),
+        Command::Plan(args) => plan::run(&args),
+        Command::Table(args) => table::run(&args),
+        Command::Scene(args) => scene::run(&args),
     }
 }
