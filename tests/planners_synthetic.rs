@@ -229,11 +229,17 @@ fn cli_scene_writes_the_generator_output_and_plan_json_has_the_keys() {
     let picture = std::fs::read_to_string(&svg).unwrap();
     assert!(picture.starts_with("<svg") && picture.contains("<polyline"));
 
-    // An infeasible solve still exits 0 and prints cost null.
+    // An infeasible solve still exits 0 and prints cost null: the same scene at a risk level
+    // of 1e-6 (Gamma above 5 per event) leaves no room with true footprints.
+    let mut strict: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    strict["risk"]["epsilon"] = serde_json::json!(1e-6);
+    let strict_file = dir.join("strict.json");
+    std::fs::write(&strict_file, strict.to_string()).unwrap();
     let out = riskcone(&[
         "plan",
         "--scene",
-        file_s,
+        strict_file.to_str().unwrap(),
         "--method",
         "cvarr",
         "--faces",

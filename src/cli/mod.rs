@@ -1,9 +1,9 @@
 //! The subcommands of the `riskcone` command-line tool, one file each.
 
 pub mod bounds;
-pub mod solve;
 pub mod plan;
 pub mod scene;
+pub mod solve;
 pub mod table;
 
 use clap::{Parser, Subcommand};

@@ -144,7 +144,7 @@ fn vehicles(rng: &mut StdRng, count: usize) -> Vec<Vehicle> {
     }
     let shift = rng.random_range(-1.5..1.5);
     out.push(Vehicle {
-        start: Vector2::new(38.0 + shift, 6.0),
+        start: Vector2::new(38.0 + shift, 8.0),
         heading: PI,
         speed: 5.5 * rng.random_range(0.92..1.08),
         modes,
@@ -182,7 +182,7 @@ fn vehicles(rng: &mut StdRng, count: usize) -> Vec<Vehicle> {
         }
         let shift = rng.random_range(-2.0..2.0);
         out.push(Vehicle {
-            start: Vector2::new(-8.0 + shift, -6.0),
+            start: Vector2::new(-8.0 + shift, -8.0),
             heading: 0.0,
             speed: 7.0 * rng.random_range(0.92..1.08),
             modes,
@@ -199,16 +199,16 @@ fn sample_trajectory(
     horizon: usize,
     dt: f64,
 ) -> Vec<Pose> {
-    let speed = v.speed * (1.0 + normal(rng, 0.06));
-    let accel = normal(rng, 0.2);
+    let speed = v.speed * (1.0 + normal(rng, 0.04));
+    let accel = normal(rng, 0.12);
     let m = match m {
         Manoeuvre::Straight => m,
         Manoeuvre::Left { turn_at, radius } => Manoeuvre::Left {
-            turn_at: turn_at + normal(rng, 0.5),
+            turn_at: turn_at + normal(rng, 0.3),
             radius: radius * (1.0 + normal(rng, 0.05)),
         },
         Manoeuvre::Right { turn_at, radius } => Manoeuvre::Right {
-            turn_at: turn_at + normal(rng, 0.5),
+            turn_at: turn_at + normal(rng, 0.3),
             radius: radius * (1.0 + normal(rng, 0.05)),
         },
     };
