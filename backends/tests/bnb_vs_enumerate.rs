@@ -295,11 +295,11 @@ fn infeasible_programs_are_infeasible_for_both() {
     assert!(bnb.objective.is_none() && bnb.bound.is_none() && bnb.x.is_empty());
 }
 
-/// Points `p_t` (t = 0..T) near given targets, outside the box `[-1, 1]^2`: per step one
+/// Points `p_t` (t = 0..T) near given targets, outside the box `[-h, h]^2`: per step one
 /// binary per face (`px >= 1`, `px <= -1`, `py >= 1`, `py <= -1`) with Big-M rows
 /// (M = 20) and `sum = 1`; consecutive points within `step` of each other when given. The
 /// one-hot groups are filled in by hand, with the Big-M rows each binary switches.
-fn disjunction(targets: &[(f64, f64)], step: Option<f64>) -> ConeProgram {
+fn disjunction(targets: &[(f64, f64)], half: f64, step: Option<f64>) -> ConeProgram {
     let big_m = 20.0;
     let mut m = Model::new();
     let mut faces = Vec::new();
@@ -309,10 +309,10 @@ fn disjunction(targets: &[(f64, f64)], step: Option<f64>) -> ConeProgram {
         let py = m.add_bounded(&format!("py{t}"), -10.0, 10.0).unwrap();
         let z = m.add_binary_vector(&format!("z{t}"), 4).unwrap();
         let outside = [
-            (AffExpr::from(px), 1.0),
-            (-px, 1.0),
-            (AffExpr::from(py), 1.0),
-            (-py, 1.0),
+            (AffExpr::from(px), half),
+            (-px, half),
+            (AffExpr::from(py), half),
+            (-py, half),
         ];
         for (f, (e, h)) in outside.iter().enumerate() {
             // e >= h - M (1 - z_f)
@@ -365,7 +365,7 @@ fn group_branching_finds_the_hand_computed_optimum() {
     // Uncoupled points: each goes to its nearest face. By hand, the squared distances are
     // min(0.8, 1.2, 0.9, 1.1)^2 = 0.64, min(1.3, 0.7, 0.5, 1.5)^2 = 0.25 and
     // min(0.4, 1.6, 1.7, 0.3)^2 = 0.09: total 0.98.
-    let p = disjunction(&[(0.2, 0.1), (-0.3, 0.5), (0.6, -0.7)], None);
+    let p = disjunction(&[(0.2, 0.1), (-0.3, 0.5), (0.6, -0.7)], 1.0, None);
     for rule in [BranchingRule::Auto, BranchingRule::MostFractional] {
         let sol = BranchAndBound::new().branching(rule).solve(&p, &exact()).unwrap();
         assert_eq!(sol.status, Status::Optimal);
@@ -376,7 +376,7 @@ fn group_branching_finds_the_hand_computed_optimum() {
 #[test]
 fn group_branching_variable_branching_enumeration_and_threads_agree() {
     let targets = [(0.2, 0.1), (-0.3, 0.5), (0.6, -0.7), (0.1, 0.3)];
-    let p = disjunction(&targets, Some(1.2));
+    let p = disjunction(&targets, 1.0, Some(1.2));
     let all = Enumerate::default().solve(&p, &exact()).unwrap();
     assert_eq!(all.status, Status::Optimal);
     let want = all.objective.unwrap();
@@ -396,5 +396,24 @@ fn group_branching_variable_branching_enumeration_and_threads_agree() {
         let got = sol.objective.unwrap();
         assert!((got - want).abs() <= 1e-6 * want.max(1.0), "{rule:?}, {threads}: {got} vs {want}");
         assert!(p.max_violation(&sol.x) < 1e-6);
+    }
+}
+
+proptest! {
+    #![proptest_config(config(120, 0x5eed_9a0f))]
+    /// Random disjunctions (up to 3 steps of 4 faces, optional step-length cones): group
+    /// branching, variable branching and enumeration agree.
+    #[test]
+    fn group_branching_equals_enumeration(
+        targets in prop::collection::vec((-2.5f64..2.5, -2.5f64..2.5), 1..=3),
+        half in 0.3f64..1.5,
+        step in prop::option::of(0.2f64..2.0),
+    ) {
+        let p = disjunction(&targets, half, step);
+        let all = Enumerate::default().solve(&p, &exact()).unwrap();
+        for rule in [BranchingRule::Auto, BranchingRule::MostFractional] {
+            let bnb = BranchAndBound::new().branching(rule).solve(&p, &exact()).unwrap();
+            agree(&p, &bnb, &all)?;
+        }
     }
 }

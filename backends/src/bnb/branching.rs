@@ -8,6 +8,15 @@
 //! branches on the most fractional integer (ties: the lowest index), `x <= floor(v)` and
 //! `x >= floor(v) + 1`.
 //!
+//! The Big-M rows each binary switches ([`OneHotGroup::rows`](riskcone_dsl::OneHotGroup)) tell
+//! more: a fractional group is *repairable* at a point when one of its faces' rows holds there
+//! with that face's binary set to 1 (the point already avoids the obstacle by that face; the
+//! most satisfied face is the repair). Groups that are not repairable are branched on first,
+//! then fractional integers outside groups, and repairable groups last; when every fractional
+//! group is repairable and every other integer integral, node evaluation tries the repaired
+//! rounding at once ([`Branching::classify`]), which usually settles the node without
+//! branching on obstacles that do not matter there.
+//!
 //! A group is used only when the program states that exactly one of its binaries is 1 (an
 //! equality row `c * sum x = c`, or the two inequalities `sum x <= 1` and `sum x >= 1`, over
 //! exactly the group's columns): the children partition the node only then. Groups without
@@ -40,6 +49,27 @@ pub(crate) fn fractionality(v: f64) -> f64 {
     f.min(1.0 - f)
 }
 
+/// Slack below which a switched row counts as violated (relative to `max(1, |b|)`).
+const ROW_TOL: f64 = 1e-7;
+
+/// One row a face's binary switches: `s = b - sum a_j x_j >= 0`, read with the binary at 1.
+#[derive(Clone, Debug, PartialEq)]
+struct SwitchedRow {
+    /// `(column, coefficient)` of the row, the binary's own entry included.
+    entries: Vec<(usize, f64)>,
+    b: f64,
+    /// The face binary's column and coefficient in the row.
+    z: (usize, f64),
+}
+
+impl SwitchedRow {
+    /// The row's slack at `x` with the binary at 1.
+    fn slack(&self, x: &[f64]) -> f64 {
+        let ax: f64 = self.entries.iter().map(|&(j, a)| a * x[j]).sum();
+        self.b - ax - self.z.1 * (1.0 - x[self.z.0])
+    }
+}
+
 /// A verified one-hot group, by integer indices.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct FaceGroup {
@@ -47,6 +77,8 @@ pub(crate) struct FaceGroup {
     pub vars: Vec<u32>,
     /// Time step (`usize::MAX` when the group has none, so it comes last).
     pub step: usize,
+    /// The rows each face switches, when every one is a known nonnegative row.
+    faces: Option<Vec<Vec<SwitchedRow>>>,
 }
 
 /// The branching rule with the groups it may use.
@@ -54,6 +86,8 @@ pub(crate) struct FaceGroup {
 pub(crate) struct Branching {
     /// Verified groups, by step (stable, so program order breaks ties).
     pub groups: Vec<FaceGroup>,
+    /// Integer `k` belongs to a verified group.
+    in_group: Vec<bool>,
 }
 
 /// True when row `r` is an equality (`Zero` cone) or `Nonnegative` row, by cone.
@@ -115,28 +149,122 @@ fn verify_group(
     (equal || (at_most && at_least)).then_some(ks)
 }
 
+/// The switched rows of each face of `group`, when all are nonnegative rows holding the
+/// face's binary.
+fn switched_rows(
+    program: &ConeProgram,
+    rows: &[Vec<(usize, f64)>],
+    cones: &[u8],
+    group: &riskcone_dsl::OneHotGroup,
+) -> Option<Vec<Vec<SwitchedRow>>> {
+    if group.rows.len() != group.vars.len() || group.rows.iter().all(Vec::is_empty) {
+        return None;
+    }
+    let mut faces = Vec::with_capacity(group.vars.len());
+    for (f, face_rows) in group.rows.iter().enumerate() {
+        let zcol = group.vars[f];
+        let mut out = Vec::with_capacity(face_rows.len());
+        for &r in face_rows {
+            if r >= rows.len() || cones[r] != 1 {
+                return None;
+            }
+            let coef = rows[r].iter().find(|&&(j, _)| j == zcol)?.1;
+            out.push(SwitchedRow {
+                entries: rows[r].clone(),
+                b: program.b[r],
+                z: (zcol, coef),
+            });
+        }
+        faces.push(out);
+    }
+    Some(faces)
+}
+
 impl Branching {
     /// The rule's groups: the program's one-hot groups that pass verification, or none.
     pub fn new(program: &ConeProgram, prep: &Prepared<'_>, rule: BranchingRule) -> Self {
         let mut groups = Vec::new();
+        let mut in_group = vec![false; prep.rows.len()];
         if rule == BranchingRule::Auto && !program.groups.is_empty() {
             let rows = program.a.rows();
             let cones = row_cones(program);
             for g in &program.groups {
                 if let Some(vars) = verify_group(program, prep, &rows, &cones, &g.vars) {
+                    for &k in &vars {
+                        in_group[k as usize] = true;
+                    }
                     groups.push(FaceGroup {
                         vars,
                         step: g.step.unwrap_or(usize::MAX),
+                        faces: switched_rows(program, &rows, &cones, g),
                     });
                 }
             }
             groups.sort_by_key(|g| g.step);
         }
-        Branching { groups }
+        Branching { groups, in_group }
+    }
+
+    /// True when group `g` has two free faces and a fractional binary.
+    fn fractional_group(&self, g: &FaceGroup, xint: &[f64], lower: &[f64], upper: &[f64], int_tol: f64) -> bool {
+        let mut free = 0;
+        let mut fractional = false;
+        for &k in &g.vars {
+            let k = k as usize;
+            if lower[k] < upper[k] {
+                free += 1;
+                fractional |= fractionality(xint[k]) > int_tol;
+            }
+        }
+        free >= 2 && fractional
+    }
+
+    /// For each fractional group, its repair at the point `x` (the free face whose switched
+    /// rows hold with the most slack when its binary is 1), written to `repairs` (one entry
+    /// per group, `None` otherwise). True when the point is repairable: every fractional group
+    /// has a repair and every integer outside the groups is integral.
+    pub fn classify(
+        &self,
+        x: &[f64],
+        xint: &[f64],
+        lower: &[f64],
+        upper: &[f64],
+        int_tol: f64,
+        repairs: &mut [Option<u32>],
+    ) -> bool {
+        let mut repairable = (0..xint.len()).all(|k| {
+            self.in_group[k] || lower[k] == upper[k] || fractionality(xint[k]) <= int_tol
+        });
+        for (gi, g) in self.groups.iter().enumerate() {
+            repairs[gi] = None;
+            if !self.fractional_group(g, xint, lower, upper, int_tol) {
+                continue;
+            }
+            if let Some(faces) = &g.faces {
+                let mut best: Option<(u32, f64)> = None;
+                for (f, rows) in faces.iter().enumerate() {
+                    let k = g.vars[f] as usize;
+                    if upper[k] < 1.0 {
+                        continue;
+                    }
+                    let slack = rows.iter().fold(f64::INFINITY, |m, r| {
+                        m.min(r.slack(x) / r.b.abs().max(1.0))
+                    });
+                    if slack >= -ROW_TOL && best.map_or(true, |(_, s)| slack > s) {
+                        best = Some((f as u32, slack));
+                    }
+                }
+                repairs[gi] = best.map(|(f, _)| f);
+            }
+            repairable &= repairs[gi].is_some();
+        }
+        repairable
     }
 
     /// Children of a node whose point `xint` (one value per integer) has a fractional
-    /// integer, given the node's bounds.
+    /// integer, given the node's bounds and the repairs of [`classify`](Self::classify):
+    /// groups without a repair first, then integers outside groups, then repairable groups.
+    #[allow(clippy::too_many_arguments)]
     pub fn branch(
         &self,
         node: &Node,
@@ -145,38 +273,55 @@ impl Branching {
         lower: &[f64],
         upper: &[f64],
         int_tol: f64,
+        repairs: &[Option<u32>],
     ) -> Vec<Node> {
+        if let Some(gi) = self.pick_group(xint, lower, upper, int_tol, |gi| repairs[gi].is_none()) {
+            return self.group_children(node, bound, &self.groups[gi], |k| xint[k], lower, upper);
+        }
+        let outside = most_fractional(xint, lower, upper, |k| !self.in_group[k])
+            .filter(|&(_, f)| f > int_tol);
+        if let Some((k, _)) = outside {
+            return variable_children(node, bound, k, xint[k], lower, upper);
+        }
+        if let Some(gi) = self.pick_group(xint, lower, upper, int_tol, |gi| repairs[gi].is_some()) {
+            return self.group_children(node, bound, &self.groups[gi], |k| xint[k], lower, upper);
+        }
+        match most_fractional(xint, lower, upper, |_| true).filter(|&(_, f)| f > int_tol) {
+            Some((k, _)) => variable_children(node, bound, k, xint[k], lower, upper),
+            None => Vec::new(),
+        }
+    }
+
+    /// The fractional group of the earliest step among those `eligible` (ties: the most
+    /// fractional, `1 - max x`; then program order).
+    fn pick_group(
+        &self,
+        xint: &[f64],
+        lower: &[f64],
+        upper: &[f64],
+        int_tol: f64,
+        eligible: impl Fn(usize) -> bool,
+    ) -> Option<usize> {
         let mut best: Option<(usize, usize, f64)> = None;
         for (gi, g) in self.groups.iter().enumerate() {
             if best.is_some_and(|(_, step, _)| g.step > step) {
                 break;
             }
-            let mut free = 0;
-            let mut max_x = f64::NEG_INFINITY;
-            let mut fractional = false;
-            for &k in &g.vars {
-                let k = k as usize;
-                if lower[k] < upper[k] {
-                    free += 1;
-                    max_x = max_x.max(xint[k]);
-                    fractional |= fractionality(xint[k]) > int_tol;
-                }
+            if !eligible(gi) || !self.fractional_group(g, xint, lower, upper, int_tol) {
+                continue;
             }
-            if free >= 2 && fractional {
-                let score = 1.0 - max_x;
-                if best.map_or(true, |(_, _, s)| score > s) {
-                    best = Some((gi, g.step, score));
-                }
+            let max_x = g
+                .vars
+                .iter()
+                .map(|&k| k as usize)
+                .filter(|&k| lower[k] < upper[k])
+                .fold(f64::NEG_INFINITY, |m, k| m.max(xint[k]));
+            let score = 1.0 - max_x;
+            if best.map_or(true, |(_, _, s)| score > s) {
+                best = Some((gi, g.step, score));
             }
         }
-        if let Some((gi, _, _)) = best {
-            return self.group_children(node, bound, &self.groups[gi], |k| xint[k], lower, upper);
-        }
-        let pick = most_fractional(xint, lower, upper).filter(|&(_, f)| f > int_tol);
-        match pick {
-            Some((k, _)) => variable_children(node, bound, k, xint[k], lower, upper),
-            None => Vec::new(),
-        }
+        best.map(|(gi, _, _)| gi)
     }
 
     /// Children of a node whose point is integral within the tolerance but not settled by
@@ -189,7 +334,7 @@ impl Branching {
         lower: &[f64],
         upper: &[f64],
     ) -> Vec<Node> {
-        match most_fractional(xint, lower, upper) {
+        match most_fractional(xint, lower, upper, |_| true) {
             Some((k, _)) => variable_children(node, bound, k, xint[k], lower, upper),
             None => Vec::new(),
         }
@@ -217,22 +362,32 @@ impl Branching {
         }
     }
 
-    /// A rounding of `xint` within the bounds, written to `out`: for each group its largest
-    /// free face set to 1 and the others to 0, every other integer to its nearest value.
-    pub fn rounding(&self, xint: &[f64], lower: &[f64], upper: &[f64], out: &mut [f64]) {
+    /// A rounding of `xint` within the bounds, written to `out`: each group's repair (when
+    /// `repairs` has one) or else its largest free face set to 1 and the others to 0, every
+    /// other integer to its nearest value.
+    pub fn rounding(
+        &self,
+        xint: &[f64],
+        lower: &[f64],
+        upper: &[f64],
+        repairs: &[Option<u32>],
+        out: &mut [f64],
+    ) {
         for k in 0..xint.len() {
             out[k] = xint[k].round().clamp(lower[k], upper[k]);
         }
-        for g in &self.groups {
-            let mut pick: Option<usize> = None;
-            for &k in &g.vars {
-                let k = k as usize;
-                if lower[k] >= 1.0 {
-                    pick = Some(k);
-                    break;
-                }
-                if upper[k] >= 1.0 && pick.map_or(true, |p| xint[k] > xint[p]) {
-                    pick = Some(k);
+        for (gi, g) in self.groups.iter().enumerate() {
+            let mut pick: Option<usize> = repairs[gi].map(|f| g.vars[f as usize] as usize);
+            if pick.is_none() {
+                for &k in &g.vars {
+                    let k = k as usize;
+                    if lower[k] >= 1.0 {
+                        pick = Some(k);
+                        break;
+                    }
+                    if upper[k] >= 1.0 && pick.map_or(true, |p| xint[k] > xint[p]) {
+                        pick = Some(k);
+                    }
                 }
             }
             for &k in &g.vars {
@@ -308,11 +463,17 @@ impl Branching {
     }
 }
 
-/// The free integer farthest from integral (ties: lowest index), with its fractionality.
-fn most_fractional(xint: &[f64], lower: &[f64], upper: &[f64]) -> Option<(usize, f64)> {
+/// The free integer among those `eligible` farthest from integral (ties: lowest index), with
+/// its fractionality.
+fn most_fractional(
+    xint: &[f64],
+    lower: &[f64],
+    upper: &[f64],
+    eligible: impl Fn(usize) -> bool,
+) -> Option<(usize, f64)> {
     let mut best: Option<(usize, f64)> = None;
     for k in 0..xint.len() {
-        if lower[k] < upper[k] {
+        if lower[k] < upper[k] && eligible(k) {
             let f = fractionality(xint[k]);
             if best.map_or(true, |(_, bf)| f > bf) {
                 best = Some((k, f));
@@ -411,7 +572,7 @@ mod tests {
         let br = branching_of(&grouped(true, 0), BranchingRule::Auto);
         let (lo, up) = (vec![0.0; 4], vec![1.0; 4]);
         let x = [0.1, 0.5, 0.0, 0.4];
-        let kids = br.branch(&Node::root(), 2.0, &x, &lo, &up, 1e-6);
+        let kids = br.branch(&Node::root(), 2.0, &x, &lo, &up, 1e-6, &[None]);
         assert_eq!(kids.len(), 4);
         // Processed last-to-first: faces 1, 3, 0, 2.
         let chosen: Vec<u32> = kids
@@ -445,7 +606,7 @@ mod tests {
         let br = branching_of(&p, BranchingRule::Auto);
         let (lo, up) = (vec![0.0; 6], vec![1.0; 6]);
         let x = [0.5, 0.5, 0.2, 0.8, 0.4, 0.6];
-        let kids = br.branch(&Node::root(), 0.0, &x, &lo, &up, 1e-6);
+        let kids = br.branch(&Node::root(), 0.0, &x, &lo, &up, 1e-6, &[None; 3]);
         let ks: Vec<u32> = kids[0].changes.iter().map(|c| c.k).collect();
         assert_eq!(ks, vec![4, 5]);
     }
@@ -459,7 +620,7 @@ mod tests {
         let p = m.compile().unwrap();
         let br = branching_of(&p, BranchingRule::Auto);
         let (lo, up) = (vec![0.0, 0.0], vec![5.0, 1.0]);
-        let kids = br.branch(&Node::root(), 0.0, &[2.7, 0.1], &lo, &up, 1e-6);
+        let kids = br.branch(&Node::root(), 0.0, &[2.7, 0.1], &lo, &up, 1e-6, &[]);
         // k is most fractional (0.3 > 0.1); 2.7 is nearer 3, so "k >= 3" comes last.
         assert_eq!(kids[0].changes[0], BoundChange { k: 0, lower: 0.0, upper: 2.0 });
         assert_eq!(kids[1].changes[0], BoundChange { k: 0, lower: 3.0, upper: 5.0 });
@@ -488,7 +649,7 @@ mod tests {
         let br = branching_of(&p, BranchingRule::Auto);
         let (lo, up) = (vec![0.0; 6], vec![1.0; 6]);
         let x = [0.05, 0.05, 0.1, 0.2, 0.3, 0.3];
-        let kids = br.branch(&Node::root(), 0.0, &x, &lo, &up, 1e-6);
+        let kids = br.branch(&Node::root(), 0.0, &x, &lo, &up, 1e-6, &[None]);
         // Half the mass (0.5) is reached at face 4: halves {0..4} and {5}.
         assert_eq!(kids.len(), 2);
         let zeros = |n: &Node| n.changes.iter().map(|c| c.k).collect::<Vec<_>>();
@@ -500,7 +661,7 @@ mod tests {
     fn rounding_sets_one_face_per_group() {
         let br = branching_of(&grouped(true, 0), BranchingRule::Auto);
         let mut out = vec![0.0; 4];
-        br.rounding(&[0.3, 0.3, 0.4, 0.0], &[0.0; 4], &[1.0; 4], &mut out);
+        br.rounding(&[0.3, 0.3, 0.4, 0.0], &[0.0; 4], &[1.0; 4], &[None], &mut out);
         assert_eq!(out, vec![0.0, 0.0, 1.0, 0.0]);
     }
 }

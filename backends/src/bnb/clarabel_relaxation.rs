@@ -20,8 +20,27 @@ use clarabel::solver::{
 use std::time::Instant;
 
 /// Node relaxations with Clarabel (the default of [`BranchAndBound`](crate::BranchAndBound)).
+///
+/// Node solves use the common options' tolerances with presolve off; [`tuned`](Self::tuned)
+/// adjusts the settings further (the function runs once per session, before setup).
+///
+/// ```
+/// use riskcone_backends::bnb::{BranchAndBound, ClarabelRelaxation};
+/// let quick = ClarabelRelaxation::tuned(|s| s.iterative_refinement_max_iter = 3);
+/// let solver = BranchAndBound::with_relaxation(quick);
+/// # let _ = solver;
+/// ```
 #[derive(Clone, Copy, Debug, Default)]
-pub struct ClarabelRelaxation;
+pub struct ClarabelRelaxation {
+    tune: Option<fn(&mut DefaultSettings<f64>)>,
+}
+
+impl ClarabelRelaxation {
+    /// Clarabel relaxations whose node settings `tune` adjusts (it must keep presolve off).
+    pub fn tuned(tune: fn(&mut DefaultSettings<f64>)) -> Self {
+        ClarabelRelaxation { tune: Some(tune) }
+    }
+}
 
 /// A Clarabel solver set up once for a branch-and-bound run.
 pub struct ClarabelSession {
@@ -137,7 +156,10 @@ impl Relaxation for ClarabelRelaxation {
         deadline: Option<Instant>,
     ) -> Result<ClarabelSession, SolverError> {
         let program = problem.program;
-        let settings = node_settings(options)?;
+        let mut settings = node_settings(options)?;
+        if let Some(tune) = self.tune {
+            tune(&mut settings);
+        }
         let mut b = program.b.clone();
         for (k, r) in problem.rows.iter().enumerate() {
             b[r.lower_row] = -problem.lower[k];
@@ -288,7 +310,7 @@ mod tests {
             lower: &[0.0],
             upper: &[3.0],
         };
-        ClarabelRelaxation
+        ClarabelRelaxation::default()
             .setup(&problem, &SolveOptions::default(), None)
             .unwrap()
     }

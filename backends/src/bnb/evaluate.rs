@@ -10,7 +10,7 @@ use super::node::Node;
 use super::prepare::Prepared;
 use super::relaxation::{NodeRelaxation, RelaxStatus, RelaxationSession};
 use crate::solver::SolveOptions;
-use riskcone_dsl::ConeProgram;
+use riskcone_dsl::{Cone, ConeProgram};
 
 /// What every evaluation reads.
 #[derive(Clone, Copy)]
@@ -85,14 +85,74 @@ pub(crate) struct Evaluation {
     pub candidate: Option<Candidate>,
 }
 
+/// The point `x` with integer `k` set to `fixed[k]`, as a candidate when it violates no row
+/// by more than `10 * feas_tol` (the relaxation's own accuracy).
+fn repaired_point(
+    ctx: &Context<'_>,
+    x: &[f64],
+    fixed: &[f64],
+    point: &mut [f64],
+    ax: &mut [f64],
+) -> Option<Candidate> {
+    point.copy_from_slice(x);
+    for (k, row) in ctx.prep.rows.iter().enumerate() {
+        point[row.column] = fixed[k];
+    }
+    let worst = violation(ctx.program, point, ax);
+    (worst <= 10.0 * ctx.options.feas_tol).then(|| Candidate::at(ctx.program, point.to_vec()))
+}
+
+/// [`ConeProgram::max_violation`] into a scratch vector (no allocation).
+fn violation(program: &ConeProgram, x: &[f64], ax: &mut [f64]) -> f64 {
+    ax.iter_mut().for_each(|v| *v = 0.0);
+    let a = &program.a;
+    for (j, &xj) in x.iter().enumerate() {
+        for idx in a.colptr[j]..a.colptr[j + 1] {
+            ax[a.rowval[idx]] += a.nzval[idx] * xj;
+        }
+    }
+    let mut worst = 0.0f64;
+    let mut start = 0;
+    for cone in &program.cones {
+        let rows = start..start + cone.dim();
+        start = rows.end;
+        let slack = |r: usize| program.b[r] - ax[r];
+        let v = match cone {
+            Cone::Zero(_) => rows.map(|r| slack(r).abs()).fold(0.0, f64::max),
+            Cone::Nonnegative(_) => rows.map(|r| -slack(r)).fold(0.0, f64::max),
+            Cone::SecondOrder(_) => {
+                let head = slack(rows.start);
+                let tail = (rows.start + 1..rows.end)
+                    .map(|r| slack(r) * slack(r))
+                    .sum::<f64>()
+                    .sqrt();
+                (tail - head).max(0.0)
+            }
+        };
+        worst = worst.max(v);
+    }
+    worst
+}
+
+/// True when `candidate` is within the allowed gap of a node's relaxation `bound`: nothing in
+/// the node can beat it by more than the gap, so the node needs no children.
+fn settles(candidate: &Candidate, bound: f64, options: &SolveOptions) -> bool {
+    candidate.value <= gap::proven(bound, options) + gap::allowed_gap(candidate.value, options)
+}
+
 /// One relaxation session with its scratch vectors (one per thread).
 pub(crate) struct Worker<S> {
     session: S,
     lower: Vec<f64>,
     upper: Vec<f64>,
     xint: Vec<f64>,
+    /// The repair of each group at the last point ([`Branching::classify`]).
+    repairs: Vec<Option<u32>>,
     /// Values at which [`fix_solve`](Self::fix_solve) fixes the integers.
     pub fixed: Vec<f64>,
+    /// Scratch for a repaired point (`n`) and its `A x` (`m`).
+    point: Vec<f64>,
+    ax: Vec<f64>,
     /// Interior-point iterations spent by this worker.
     pub iterations: u64,
     /// Some solve of this worker stopped at reduced accuracy.
@@ -102,15 +162,18 @@ pub(crate) struct Worker<S> {
 }
 
 impl<S: RelaxationSession> Worker<S> {
-    /// A worker around a session set up at the root bounds of `prep`.
-    pub fn new(session: S, prep: &Prepared<'_>) -> Self {
+    /// A worker around a session set up at the root bounds of `prep`, for `groups` groups.
+    pub fn new(session: S, prep: &Prepared<'_>, groups: usize) -> Self {
         let count = prep.rows.len();
         Worker {
             session,
             lower: prep.lower.clone(),
             upper: prep.upper.clone(),
             xint: vec![0.0; count],
+            repairs: vec![None; groups],
             fixed: vec![0.0; count],
+            point: vec![0.0; prep.program.n],
+            ax: vec![0.0; prep.program.m()],
             iterations: 0,
             reduced_accuracy: false,
             failures: 0,
@@ -197,16 +260,50 @@ impl<S: RelaxationSession> Worker<S> {
         let free = |k: usize| self.lower[k] < self.upper[k];
         let fractional = (0..self.xint.len()).any(|k| free(k) && fractionality(self.xint[k]) > tol);
         if fractional {
-            let children =
-                ctx.branching
-                    .branch(node, bound, &self.xint, &self.lower, &self.upper, tol);
-            let candidate = if round {
-                ctx.branching
-                    .rounding(&self.xint, &self.lower, &self.upper, &mut self.fixed);
-                self.fix_solve(ctx)
+            let repairable = ctx.branching.classify(
+                x,
+                &self.xint,
+                &self.lower,
+                &self.upper,
+                tol,
+                &mut self.repairs,
+            );
+            let mut children = ctx.branching.branch(
+                node,
+                bound,
+                &self.xint,
+                &self.lower,
+                &self.upper,
+                tol,
+                &self.repairs,
+            );
+            // The rounding heuristic at the root, and wherever the point is repairable: then
+            // the repaired point itself is usually feasible and as good as the bound, which
+            // settles the node without a solve; otherwise a solve with the integers fixed.
+            let candidate = if round || repairable {
+                ctx.branching.rounding(
+                    &self.xint,
+                    &self.lower,
+                    &self.upper,
+                    &self.repairs,
+                    &mut self.fixed,
+                );
+                let repaired = if repairable {
+                    repaired_point(ctx, x, &self.fixed, &mut self.point, &mut self.ax)
+                } else {
+                    None
+                };
+                if repaired.as_ref().is_some_and(|c| settles(c, bound, ctx.options)) {
+                    repaired
+                } else {
+                    Candidate::better(repaired, self.fix_solve(ctx))
+                }
             } else {
                 None
             };
+            if candidate.as_ref().is_some_and(|c| settles(c, bound, ctx.options)) {
+                children.clear();
+            }
             return Evaluation {
                 outcome: Outcome::Solved { bound, children },
                 candidate,
@@ -227,9 +324,7 @@ impl<S: RelaxationSession> Worker<S> {
         };
         // The rounded point settles the node when it is as good as the node's bound allows;
         // otherwise (rounding moved a Big-M row, say) the node is split further.
-        let settled = candidate.as_ref().is_some_and(|c| {
-            c.value <= gap::proven(bound, ctx.options) + gap::allowed_gap(c.value, ctx.options)
-        });
+        let settled = candidate.as_ref().is_some_and(|c| settles(c, bound, ctx.options));
         let children = if settled || all_fixed {
             Vec::new()
         } else {
@@ -239,6 +334,27 @@ impl<S: RelaxationSession> Worker<S> {
         Evaluation {
             outcome: Outcome::Solved { bound, children },
             candidate,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use riskcone_dsl::{norm2, AffExpr, Model};
+
+    #[test]
+    fn violation_matches_the_program_s_own() {
+        let mut m = Model::new();
+        let x = m.add_bounded("x", -1.0, 2.0).unwrap();
+        let y = m.add_var("y").unwrap();
+        m.add((x + y).eq_to(1.0)).unwrap();
+        m.add(norm2(vec![AffExpr::from(x), AffExpr::from(y)]).leq(1.5)).unwrap();
+        m.minimize(x * 1.0);
+        let p = m.compile().unwrap();
+        let mut ax = vec![0.0; p.m()];
+        for point in [[0.5, 0.5], [3.0, -1.0], [2.0, 2.0], [-1.5, 0.0]] {
+            assert_eq!(violation(&p, &point, &mut ax), p.max_violation(&point));
         }
     }
 }

@@ -101,7 +101,7 @@ use riskcone_dsl::ConeProgram;
 /// use riskcone_backends::bnb::{BranchAndBound, BranchingRule, ClarabelRelaxation};
 /// let default = BranchAndBound::new();
 /// let plain: BranchAndBound<ClarabelRelaxation> =
-///     BranchAndBound::with_relaxation(ClarabelRelaxation).branching(BranchingRule::MostFractional);
+///     BranchAndBound::with_relaxation(ClarabelRelaxation::default()).branching(BranchingRule::MostFractional);
 /// assert_eq!(default.branching_rule(), BranchingRule::Auto);
 /// assert_eq!(plain.branching_rule(), BranchingRule::MostFractional);
 /// ```
@@ -114,7 +114,7 @@ pub struct BranchAndBound<S = ClarabelRelaxation> {
 impl BranchAndBound<ClarabelRelaxation> {
     /// Branch and bound with Clarabel relaxations and [`BranchingRule::Auto`].
     pub fn new() -> Self {
-        BranchAndBound::with_relaxation(ClarabelRelaxation)
+        BranchAndBound::with_relaxation(ClarabelRelaxation::default())
     }
 }
 
@@ -356,7 +356,7 @@ mod tests {
         ) -> Result<FlakySession, SolverError> {
             self.calls.fetch_add(1, Ordering::Relaxed);
             Ok(FlakySession {
-                inner: ClarabelRelaxation.setup(problem, options, deadline)?,
+                inner: ClarabelRelaxation::default().setup(problem, options, deadline)?,
                 retry_works: self.retry_works,
             })
         }

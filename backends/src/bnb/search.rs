@@ -242,7 +242,7 @@ fn run<S: Relaxation>(
     let new_worker = || {
         relaxation
             .setup(&problem, options, deadline)
-            .map(|s| Worker::new(s, &prep))
+            .map(|s| Worker::new(s, &prep, branching.groups.len()))
     };
     let mut workers = vec![new_worker()?];
     let threads = options.threads;
