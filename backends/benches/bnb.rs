@@ -8,7 +8,9 @@
 use criterion::{black_box, Criterion};
 use nalgebra::{dmatrix, dvector};
 use riskcone_backends::{BranchAndBound, SolveOptions, Solver, Status};
-use riskcone_dsl::{norm2, AffExpr, Constraint, ConeProgram, Dynamics, Model, OneHotGroup, QuadExpr};
+use riskcone_dsl::{
+    norm2, AffExpr, ConeProgram, Constraint, Dynamics, Model, OneHotGroup, QuadExpr,
+};
 use std::time::{Duration, Instant};
 
 /// A box obstacle: center and half-width.
@@ -85,20 +87,33 @@ fn planning(steps: usize, obstacles: &[Obstacle]) -> ConeProgram {
     p
 }
 
+fn obstacle(x: f64, y: f64, half: f64) -> Obstacle {
+    Obstacle { x, y, half }
+}
+
+/// The 32-binary instance (one obstacle in the way), then 64 and 96 binaries (two and three
+/// obstacles in the way) for the trend towards scene-1 sizes.
 fn instances() -> Vec<(&'static str, ConeProgram)> {
-    let center = Obstacle {
-        x: 0.0,
-        y: 0.0,
-        half: 1.5,
-    };
-    let second = Obstacle {
-        x: 3.0,
-        y: -1.5,
-        half: 1.0,
-    };
     vec![
-        ("planning T=8, 1 obstacle (32 binaries)", planning(8, &[center])),
-        ("planning T=8, 2 obstacles (64 binaries)", planning(8, &[center, second])),
+        (
+            "planning T=8, 1 obstacle (32 binaries)",
+            planning(8, &[obstacle(0.0, 0.0, 1.5)]),
+        ),
+        (
+            "planning T=8, 2 obstacles (64 binaries)",
+            planning(8, &[obstacle(-2.5, 0.5, 1.0), obstacle(2.5, -0.5, 1.0)]),
+        ),
+        (
+            "planning T=8, 3 obstacles (96 binaries)",
+            planning(
+                8,
+                &[
+                    obstacle(-3.0, 0.5, 1.0),
+                    obstacle(0.5, -0.2, 1.0),
+                    obstacle(3.5, 0.6, 0.8),
+                ],
+            ),
+        ),
     ]
 }
 
@@ -150,14 +165,7 @@ fn main() {
         };
         report(name, &p, &two, runs);
     }
-    let p = planning(
-        8,
-        &[Obstacle {
-            x: 0.0,
-            y: 0.0,
-            half: 1.5,
-        }],
-    );
+    let p = planning(8, &[obstacle(0.0, 0.0, 1.5)]);
     let mut c = Criterion::default()
         .sample_size(20)
         .measurement_time(Duration::from_secs(10))

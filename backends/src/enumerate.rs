@@ -25,10 +25,10 @@
 use crate::clarabel_backend::{
     check_program, clarabel_settings, map_status, to_clarabel_cones, to_clarabel_csc, Clarabel,
 };
-use clarabel::solver::{DefaultSolver, IPSolver};
 use crate::error::SolverError;
 use crate::solution::{Solution, SolveStats, Status};
 use crate::solver::{Capabilities, SolveOptions, Solver};
+use clarabel::solver::{DefaultSolver, IPSolver};
 use riskcone_dsl::{Cone, ConeProgram, CscMatrix};
 use std::time::Instant;
 
@@ -56,11 +56,14 @@ impl Default for Enumerate {
     }
 }
 
-/// The integer range `lo..=hi` of each integer variable, and the number of assignments.
-fn ranges(
-    program: &ConeProgram,
-    int_tol: f64,
-) -> Result<(Vec<(f64, f64)>, Option<u64>), SolverError> {
+/// The integer range `lo..=hi` of each integer variable, and the number of assignments
+/// (`None` beyond `u64`).
+struct Ranges {
+    ranges: Vec<(f64, f64)>,
+    count: Option<u64>,
+}
+
+fn ranges(program: &ConeProgram, int_tol: f64) -> Result<Ranges, SolverError> {
     let mut out = Vec::with_capacity(program.integers.len());
     let mut count: Option<u64> = Some(1);
     for &j in &program.integers {
@@ -76,7 +79,10 @@ fn ranges(
         let lo = (info.lower - int_tol).ceil();
         let hi = (info.upper + int_tol).floor();
         if lo > hi {
-            return Ok((out, Some(0)));
+            return Ok(Ranges {
+                ranges: out,
+                count: Some(0),
+            });
         }
         let size = hi - lo + 1.0;
         count = count.and_then(|c| {
@@ -86,7 +92,7 @@ fn ranges(
         });
         out.push((lo, hi));
     }
-    Ok((out, count))
+    Ok(Ranges { ranges: out, count })
 }
 
 /// Feasibility tolerance of the rows checked without the solver.
@@ -392,7 +398,7 @@ impl Solver for Enumerate {
         options.validate()?;
         check_program(program)?;
         let start = Instant::now();
-        let (ranges, count) = ranges(program, options.int_tol)?;
+        let Ranges { ranges, count } = ranges(program, options.int_tol)?;
         let mut stats = SolveStats::default();
         if count == Some(0) {
             stats.solve_time_s = start.elapsed().as_secs_f64();
@@ -575,7 +581,9 @@ mod tests {
             node_limit: Some(4),
             ..SolveOptions::default()
         };
-        let sol = Enumerate::default().solve(&m.compile().unwrap(), &o).unwrap();
+        let sol = Enumerate::default()
+            .solve(&m.compile().unwrap(), &o)
+            .unwrap();
         assert_eq!(sol.status, Status::NodeLimit);
         // Assignments 0..=3 were tried: the best is k = 3, (3 - 7)^2 = 16.
         assert_eq!(sol.value(k), 3.0);

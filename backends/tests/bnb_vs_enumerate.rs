@@ -37,7 +37,8 @@ fn coef() -> impl Strategy<Value = i8> {
 }
 
 fn form(nv: usize, constants: std::ops::RangeInclusive<i8>) -> impl Strategy<Value = Form> {
-    (prop::collection::vec(coef(), nv), constants).prop_map(|(coefs, constant)| Form { coefs, constant })
+    (prop::collection::vec(coef(), nv), constants)
+        .prop_map(|(coefs, constant)| Form { coefs, constant })
 }
 
 fn spec(max_binaries: usize, max_integers: usize) -> impl Strategy<Value = Spec> {
@@ -48,9 +49,18 @@ fn spec(max_binaries: usize, max_integers: usize) -> impl Strategy<Value = Spec>
     )
         .prop_flat_map(|(continuous, binaries, integers)| {
             let nv = continuous + binaries + integers.len();
-            let rows = prop::collection::vec((form(nv, -6..=12), prop_oneof![6 => Just(0u8), 3 => Just(1u8), 1 => Just(2u8)]), 1..=4);
+            let rows = prop::collection::vec(
+                (
+                    form(nv, -6..=12),
+                    prop_oneof![6 => Just(0u8), 3 => Just(1u8), 1 => Just(2u8)],
+                ),
+                1..=4,
+            );
             let cones = prop::collection::vec(
-                (form(nv, 0..=8), prop::collection::vec(form(nv, -3..=3), 1..=2)),
+                (
+                    form(nv, 0..=8),
+                    prop::collection::vec(form(nv, -3..=3), 1..=2),
+                ),
                 0..=2,
             );
             let squares = prop::collection::vec(form(nv, -3..=3), 0..=2);
@@ -102,7 +112,10 @@ fn build(s: &Spec) -> ConeProgram {
     }
     for (i, &(lo, w)) in s.integers.iter().enumerate() {
         let lo = f64::from(lo);
-        vars.push(m.add_integer(&format!("k{i}"), lo, lo + f64::from(w)).unwrap());
+        vars.push(
+            m.add_integer(&format!("k{i}"), lo, lo + f64::from(w))
+                .unwrap(),
+        );
     }
     for (f, sense) in &s.rows {
         let e = affine(&vars, f, true);
@@ -147,10 +160,21 @@ fn exact() -> SolveOptions {
 
 /// Same status; same objective to 1e-6 relative; the B&B point feasible and integral.
 fn agree(p: &ConeProgram, bnb: &Solution, all: &Solution) -> Result<(), TestCaseError> {
-    prop_assert_eq!(bnb.status, all.status, "bnb {:?} vs enumerate {:?}", bnb, all);
+    prop_assert_eq!(
+        bnb.status,
+        all.status,
+        "bnb {:?} vs enumerate {:?}",
+        bnb,
+        all
+    );
     if bnb.status == Status::Optimal {
         let (a, b) = (bnb.objective.unwrap(), all.objective.unwrap());
-        prop_assert!((a - b).abs() <= 1e-6 * b.abs().max(1.0), "objective {} vs {}", a, b);
+        prop_assert!(
+            (a - b).abs() <= 1e-6 * b.abs().max(1.0),
+            "objective {} vs {}",
+            a,
+            b
+        );
         prop_assert!(p.max_violation(&bnb.x) < 1e-6);
         for &j in &p.integers {
             prop_assert_eq!(bnb.x[j], bnb.x[j].round());
@@ -181,7 +205,7 @@ fn config(cases: u32, seed: u64) -> Config {
 }
 
 proptest! {
-    #![proptest_config(config(1500, 0x5eed_b4b0))]
+    #![proptest_config(config(2500, 0x5eed_b4b0))]
     /// Up to 6 binaries and 2 general integers (at most 1024 assignments).
     #[test]
     fn bnb_equals_enumeration_small(s in spec(6, 2)) {
@@ -190,7 +214,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(config(400, 0x5eed_0010))]
+    #![proptest_config(config(600, 0x5eed_0010))]
     /// Up to 10 binaries and 2 general integers (at most 16384 assignments): slow, run with
     /// `cargo test -- --ignored`.
     #[test]
@@ -209,13 +233,20 @@ fn random_cases_include_infeasible_ones() {
     let (mut optimal, mut infeasible) = (0, 0);
     for _ in 0..200 {
         let s = spec(6, 2).new_tree(&mut runner).unwrap().current();
-        match Enumerate::default().solve(&build(&s), &exact()).unwrap().status {
+        match Enumerate::default()
+            .solve(&build(&s), &exact())
+            .unwrap()
+            .status
+        {
             Status::Optimal => optimal += 1,
             Status::Infeasible => infeasible += 1,
             other => panic!("unexpected {other}"),
         }
     }
-    assert!(optimal >= 50 && infeasible >= 10, "{optimal} optimal, {infeasible} infeasible");
+    assert!(
+        optimal >= 50 && infeasible >= 10,
+        "{optimal} optimal, {infeasible} infeasible"
+    );
 }
 
 /// A strongly correlated 0-1 knapsack (values = weights + 10) of 36 items with an SOC on a
@@ -223,7 +254,9 @@ fn random_cases_include_infeasible_ones() {
 fn hard_knapsack() -> ConeProgram {
     let mut m = Model::new();
     let z = m.add_binary_vector("z", 36).unwrap();
-    let w: Vec<f64> = (0..36).map(|i| f64::from((i * 37 + 11) % 50 + 20)).collect();
+    let w: Vec<f64> = (0..36)
+        .map(|i| f64::from((i * 37 + 11) % 50 + 20))
+        .collect();
     let cap = 0.5 * w.iter().sum::<f64>() + 0.5;
     let weight: AffExpr = z.iter().zip(&w).map(|(&zi, &wi)| wi * zi).sum();
     let value: AffExpr = z.iter().zip(&w).map(|(&zi, &wi)| (wi + 10.0) * zi).sum();
@@ -291,7 +324,10 @@ fn infeasible_programs_are_infeasible_for_both() {
     let p = m.compile().unwrap();
     let bnb = BranchAndBound::new().solve(&p, &exact()).unwrap();
     let all = Enumerate::default().solve(&p, &exact()).unwrap();
-    assert_eq!((bnb.status, all.status), (Status::Infeasible, Status::Infeasible));
+    assert_eq!(
+        (bnb.status, all.status),
+        (Status::Infeasible, Status::Infeasible)
+    );
     assert!(bnb.objective.is_none() && bnb.bound.is_none() && bnb.x.is_empty());
 }
 
@@ -317,7 +353,8 @@ fn disjunction(targets: &[(f64, f64)], half: f64, step: Option<f64>) -> ConeProg
         for (f, (e, h)) in outside.iter().enumerate() {
             // e >= h - M (1 - z_f)
             let label = format!("avoid t{t} f{f}");
-            m.add_named(&label, e.geq(*h - big_m + big_m * z[f])).unwrap();
+            m.add_named(&label, e.geq(*h - big_m + big_m * z[f]))
+                .unwrap();
         }
         m.add(z.expr().sum().eq_to(1.0)).unwrap();
         faces.push(z);
@@ -367,9 +404,16 @@ fn group_branching_finds_the_hand_computed_optimum() {
     // min(0.4, 1.6, 1.7, 0.3)^2 = 0.09: total 0.98.
     let p = disjunction(&[(0.2, 0.1), (-0.3, 0.5), (0.6, -0.7)], 1.0, None);
     for rule in [BranchingRule::Auto, BranchingRule::MostFractional] {
-        let sol = BranchAndBound::new().branching(rule).solve(&p, &exact()).unwrap();
+        let sol = BranchAndBound::new()
+            .branching(rule)
+            .solve(&p, &exact())
+            .unwrap();
         assert_eq!(sol.status, Status::Optimal);
-        assert!((sol.objective.unwrap() - 0.98).abs() < 1e-6, "{rule:?}: {:?}", sol.objective);
+        assert!(
+            (sol.objective.unwrap() - 0.98).abs() < 1e-6,
+            "{rule:?}: {:?}",
+            sol.objective
+        );
     }
 }
 
@@ -387,14 +431,14 @@ fn group_branching_variable_branching_enumeration_and_threads_agree() {
         (BranchingRule::MostFractional, 2),
     ];
     for (rule, threads) in runs {
-        let o = SolveOptions {
-            threads,
-            ..exact()
-        };
+        let o = SolveOptions { threads, ..exact() };
         let sol = BranchAndBound::new().branching(rule).solve(&p, &o).unwrap();
         assert_eq!(sol.status, Status::Optimal, "{rule:?}, {threads} threads");
         let got = sol.objective.unwrap();
-        assert!((got - want).abs() <= 1e-6 * want.max(1.0), "{rule:?}, {threads}: {got} vs {want}");
+        assert!(
+            (got - want).abs() <= 1e-6 * want.max(1.0),
+            "{rule:?}, {threads}: {got} vs {want}"
+        );
         assert!(p.max_violation(&sol.x) < 1e-6);
     }
 }

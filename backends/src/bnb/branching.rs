@@ -130,8 +130,8 @@ fn verify_group(
         let r = a.rowval[idx];
         let c = a.nzval[idx];
         let row = &rows[r];
-        let same_support = row.len() == vars.len()
-            && row.iter().all(|&(j, v)| v == c && vars.contains(&j));
+        let same_support =
+            row.len() == vars.len() && row.iter().all(|&(j, v)| v == c && vars.contains(&j));
         if !same_support || c == 0.0 {
             continue;
         }
@@ -206,7 +206,14 @@ impl Branching {
     }
 
     /// True when group `g` has two free faces and a fractional binary.
-    fn fractional_group(&self, g: &FaceGroup, xint: &[f64], lower: &[f64], upper: &[f64], int_tol: f64) -> bool {
+    fn fractional_group(
+        &self,
+        g: &FaceGroup,
+        xint: &[f64],
+        lower: &[f64],
+        upper: &[f64],
+        int_tol: f64,
+    ) -> bool {
         let mut free = 0;
         let mut fractional = false;
         for &k in &g.vars {
@@ -232,9 +239,8 @@ impl Branching {
         int_tol: f64,
         repairs: &mut [Option<u32>],
     ) -> bool {
-        let mut repairable = (0..xint.len()).all(|k| {
-            self.in_group[k] || lower[k] == upper[k] || fractionality(xint[k]) <= int_tol
-        });
+        let mut repairable = (0..xint.len())
+            .all(|k| self.in_group[k] || lower[k] == upper[k] || fractionality(xint[k]) <= int_tol);
         for (gi, g) in self.groups.iter().enumerate() {
             repairs[gi] = None;
             if !self.fractional_group(g, xint, lower, upper, int_tol) {
@@ -247,9 +253,9 @@ impl Branching {
                     if upper[k] < 1.0 {
                         continue;
                     }
-                    let slack = rows.iter().fold(f64::INFINITY, |m, r| {
-                        m.min(r.slack(x) / r.b.abs().max(1.0))
-                    });
+                    let slack = rows
+                        .iter()
+                        .fold(f64::INFINITY, |m, r| m.min(r.slack(x) / r.b.abs().max(1.0)));
                     if slack >= -ROW_TOL && best.map_or(true, |(_, s)| slack > s) {
                         best = Some((f as u32, slack));
                     }
@@ -421,11 +427,7 @@ impl Branching {
         if free.len() <= FACE_CHILDREN_MAX {
             // Least preferred first: smallest weight, later face on ties.
             let mut order: Vec<usize> = (0..free.len()).collect();
-            order.sort_by(|&a, &b| {
-                weight(free[a])
-                    .total_cmp(&weight(free[b]))
-                    .then(b.cmp(&a))
-            });
+            order.sort_by(|&a, &b| weight(free[a]).total_cmp(&weight(free[b])).then(b.cmp(&a)));
             return order
                 .into_iter()
                 .map(|chosen| {
@@ -520,7 +522,7 @@ fn variable_children(
 
 #[cfg(test)]
 mod tests {
-    use super::super::prepare::{prepare, Preparation};
+    use super::super::prepare::prepare;
     use super::*;
     use riskcone_dsl::{Model, OneHotGroup};
 
@@ -547,24 +549,26 @@ mod tests {
     }
 
     fn branching_of(p: &ConeProgram, rule: BranchingRule) -> Branching {
-        let Preparation::Ready(prep) = prepare(p, 1e-6).unwrap() else {
-            panic!("feasible")
-        };
+        let prep = prepare(p, 1e-6).unwrap().expect("feasible");
         Branching::new(p, &prep, rule)
     }
 
     #[test]
     fn groups_need_an_exactly_one_row() {
         assert_eq!(
-            branching_of(&grouped(true, 0), BranchingRule::Auto).groups.len(),
+            branching_of(&grouped(true, 0), BranchingRule::Auto)
+                .groups
+                .len(),
             1
         );
         assert!(branching_of(&grouped(false, 0), BranchingRule::Auto)
             .groups
             .is_empty());
-        assert!(branching_of(&grouped(true, 0), BranchingRule::MostFractional)
-            .groups
-            .is_empty());
+        assert!(
+            branching_of(&grouped(true, 0), BranchingRule::MostFractional)
+                .groups
+                .is_empty()
+        );
     }
 
     #[test]
@@ -622,11 +626,32 @@ mod tests {
         let (lo, up) = (vec![0.0, 0.0], vec![5.0, 1.0]);
         let kids = br.branch(&Node::root(), 0.0, &[2.7, 0.1], &lo, &up, 1e-6, &[]);
         // k is most fractional (0.3 > 0.1); 2.7 is nearer 3, so "k >= 3" comes last.
-        assert_eq!(kids[0].changes[0], BoundChange { k: 0, lower: 0.0, upper: 2.0 });
-        assert_eq!(kids[1].changes[0], BoundChange { k: 0, lower: 3.0, upper: 5.0 });
+        assert_eq!(
+            kids[0].changes[0],
+            BoundChange {
+                k: 0,
+                lower: 0.0,
+                upper: 2.0
+            }
+        );
+        assert_eq!(
+            kids[1].changes[0],
+            BoundChange {
+                k: 0,
+                lower: 3.0,
+                upper: 5.0
+            }
+        );
         // An integral value at the upper bound still splits the domain in two.
         let kids = br.branch_near_integral(&Node::root(), 0.0, &[5.0, 0.0], &lo, &up);
-        assert_eq!(kids[1].changes[0], BoundChange { k: 0, lower: 5.0, upper: 5.0 });
+        assert_eq!(
+            kids[1].changes[0],
+            BoundChange {
+                k: 0,
+                lower: 5.0,
+                upper: 5.0
+            }
+        );
         assert!(br
             .branch_near_integral(&Node::root(), 0.0, &[1.0, 0.0], &[1.0, 0.0], &[1.0, 0.0])
             .is_empty());
@@ -661,7 +686,92 @@ mod tests {
     fn rounding_sets_one_face_per_group() {
         let br = branching_of(&grouped(true, 0), BranchingRule::Auto);
         let mut out = vec![0.0; 4];
-        br.rounding(&[0.3, 0.3, 0.4, 0.0], &[0.0; 4], &[1.0; 4], &[None], &mut out);
+        br.rounding(
+            &[0.3, 0.3, 0.4, 0.0],
+            &[0.0; 4],
+            &[1.0; 4],
+            &[None],
+            &mut out,
+        );
         assert_eq!(out, vec![0.0, 0.0, 1.0, 0.0]);
+    }
+
+    /// Two points (steps 0 and 1) outside the box `[-1, 1]^2`, Big-M rows (M = 10) per face.
+    fn two_step_disjunction() -> (ConeProgram, Vec<usize>) {
+        let mut m = Model::new();
+        let mut groups = Vec::new();
+        let mut columns = Vec::new();
+        for t in 0..2 {
+            let p = m.add_vector(&format!("p{t}"), 2).unwrap();
+            let z = m.add_binary_vector(&format!("z{t}"), 4).unwrap();
+            let faces = [
+                riskcone_dsl::AffExpr::from(p[0]),
+                -p[0],
+                riskcone_dsl::AffExpr::from(p[1]),
+                -p[1],
+            ];
+            for (f, e) in faces.iter().enumerate() {
+                let label = format!("t{t} f{f}");
+                m.add_named(&label, e.geq(1.0 - 10.0 + 10.0 * z[f]))
+                    .unwrap();
+            }
+            m.add(z.expr().sum().eq_to(1.0)).unwrap();
+            columns.extend(p.iter().map(|v| v.index()));
+            columns.extend(z.iter().map(|v| v.index()));
+            groups.push((t, z));
+        }
+        m.minimize(riskcone_dsl::AffExpr::from(0.0));
+        let mut p = m.compile().unwrap();
+        p.groups = groups
+            .iter()
+            .map(|(t, z)| OneHotGroup {
+                vars: z.iter().map(|v| v.index()).collect(),
+                step: Some(*t),
+                obstacle: None,
+                mode: None,
+                rows: (0..4)
+                    .map(|f| {
+                        let label = format!("t{t} f{f}");
+                        (0..p.m())
+                            .filter(|&r| p.statements[p.rows[r].statement].label == label)
+                            .collect()
+                    })
+                    .collect(),
+            })
+            .collect();
+        (p, columns)
+    }
+
+    #[test]
+    fn repairable_groups_are_found_and_branched_on_last() {
+        let (p, cols) = two_step_disjunction();
+        let br = branching_of(&p, BranchingRule::Auto);
+        // Step 0: p = (2, 0) lies beyond face 0 (x >= 1); step 1: q = (0, 0) is inside.
+        let values = [
+            2.0, 0.0, 0.5, 0.5, 0.0, 0.0, // p0, z0
+            0.0, 0.0, 0.25, 0.25, 0.25, 0.25, // p1, z1
+        ];
+        let mut x = vec![0.0; p.n];
+        for (&c, &v) in cols.iter().zip(&values) {
+            x[c] = v;
+        }
+        let xint: Vec<f64> = p.integers.iter().map(|&j| x[j]).collect();
+        let (lo, up) = (vec![0.0; 8], vec![1.0; 8]);
+        let mut repairs = vec![None; 2];
+        let repairable = br.classify(&x, &xint, &lo, &up, 1e-6, &mut repairs);
+        assert_eq!(repairs, vec![Some(0), None]);
+        assert!(!repairable);
+        // The unrepairable step-1 group is branched on although step 0 comes first.
+        let kids = br.branch(&Node::root(), 0.0, &xint, &lo, &up, 1e-6, &repairs);
+        assert_eq!(kids.len(), 4);
+        assert!(kids.iter().all(|n| n.changes.iter().all(|c| c.k >= 4)));
+        // The rounding uses the repair for step 0.
+        let mut out = vec![0.0; 8];
+        br.rounding(&xint, &lo, &up, &repairs, &mut out);
+        assert_eq!(&out[..4], &[1.0, 0.0, 0.0, 0.0]);
+        // With q = (0, -3) beyond face 3 (y <= -1), both groups are repairable.
+        x[cols[7]] = -3.0;
+        assert!(br.classify(&x, &xint, &lo, &up, 1e-6, &mut repairs));
+        assert_eq!(repairs, vec![Some(0), Some(3)]);
     }
 }

@@ -7,8 +7,7 @@
 //! equilibration; shorter steps and more iterations; stronger regularisation).
 
 use super::relaxation::{
-    IntegerBoundRows, NodeRelaxation, RelaxStatus, Relaxation, RelaxationProblem,
-    RelaxationSession,
+    IntegerBoundRows, NodeRelaxation, RelaxStatus, Relaxation, RelaxationProblem, RelaxationSession,
 };
 use crate::clarabel_backend::{clarabel_settings, to_clarabel_cones, to_clarabel_csc};
 use crate::error::SolverError;
@@ -292,7 +291,8 @@ mod tests {
         let x = m.add_bounded("x", -2.0, 2.0).unwrap();
         let y = m.add_var("y").unwrap();
         let k = m.add_integer("k", klo, khi).unwrap();
-        m.add(norm2(vec![AffExpr::from(x), AffExpr::from(k)]).leq(y)).unwrap();
+        m.add(norm2(vec![AffExpr::from(x), AffExpr::from(k)]).leq(y))
+            .unwrap();
         m.minimize((x - 0.3).square() + (k - 1.7).square() + y);
         m.compile().unwrap()
     }
@@ -330,7 +330,11 @@ mod tests {
             // Clarabel backend from scratch.
             let fresh = Clarabel.solve(&model(lo, hi), &relaxed).unwrap();
             let want = fresh.objective.unwrap();
-            assert!((r.objective - want).abs() < 1e-6, "[{lo}, {hi}]: {} vs {want}", r.objective);
+            assert!(
+                (r.objective - want).abs() < 1e-6,
+                "[{lo}, {hi}]: {} vs {want}",
+                r.objective
+            );
             assert!(r.bound <= r.objective);
             let k = base.integers[0];
             assert!((s.x()[k] - fresh.x[k]).abs() < 1e-5);

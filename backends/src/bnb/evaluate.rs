@@ -293,7 +293,10 @@ impl<S: RelaxationSession> Worker<S> {
                 } else {
                     None
                 };
-                if repaired.as_ref().is_some_and(|c| settles(c, bound, ctx.options)) {
+                if repaired
+                    .as_ref()
+                    .is_some_and(|c| settles(c, bound, ctx.options))
+                {
                     repaired
                 } else {
                     Candidate::better(repaired, self.fix_solve(ctx))
@@ -301,7 +304,10 @@ impl<S: RelaxationSession> Worker<S> {
             } else {
                 None
             };
-            if candidate.as_ref().is_some_and(|c| settles(c, bound, ctx.options)) {
+            if candidate
+                .as_ref()
+                .is_some_and(|c| settles(c, bound, ctx.options))
+            {
                 children.clear();
             }
             return Evaluation {
@@ -324,7 +330,9 @@ impl<S: RelaxationSession> Worker<S> {
         };
         // The rounded point settles the node when it is as good as the node's bound allows;
         // otherwise (rounding moved a Big-M row, say) the node is split further.
-        let settled = candidate.as_ref().is_some_and(|c| settles(c, bound, ctx.options));
+        let settled = candidate
+            .as_ref()
+            .is_some_and(|c| settles(c, bound, ctx.options));
         let children = if settled || all_fixed {
             Vec::new()
         } else {
@@ -349,7 +357,8 @@ mod tests {
         let x = m.add_bounded("x", -1.0, 2.0).unwrap();
         let y = m.add_var("y").unwrap();
         m.add((x + y).eq_to(1.0)).unwrap();
-        m.add(norm2(vec![AffExpr::from(x), AffExpr::from(y)]).leq(1.5)).unwrap();
+        m.add(norm2(vec![AffExpr::from(x), AffExpr::from(y)]).leq(1.5))
+            .unwrap();
         m.minimize(x * 1.0);
         let p = m.compile().unwrap();
         let mut ax = vec![0.0; p.m()];

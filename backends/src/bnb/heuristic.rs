@@ -47,7 +47,7 @@ pub(crate) fn initial_incumbent<S: RelaxationSession>(
     for (k, row) in ctx.prep.rows.iter().enumerate() {
         rounded[row.column] = worker.fixed[k];
     }
-    let as_given =
-        (program.max_violation(&rounded) <= POINT_FEAS_TOL).then(|| Candidate::at(program, rounded));
+    let as_given = (program.max_violation(&rounded) <= POINT_FEAS_TOL)
+        .then(|| Candidate::at(program, rounded));
     Ok(Candidate::better(as_given, worker.fix_solve(ctx)))
 }

@@ -4,7 +4,7 @@
 //! ```text
 //!    Nodes     Open  Depth       Incumbent       BestBound       Gap     Time
 //! ---------------------------------------------------------------------------
-//! *      1        4      0    1.250000e+01    1.187500e+01     5.00%    0.00s
+//! *      1        2      0       35.000000       37.750000     7.86%    0.00s
 //! ```
 //!
 //! A row is printed for the first node, whenever the incumbent improves (marked `*`), and at
@@ -40,6 +40,7 @@ const EVERY: Duration = Duration::from_secs(1);
 
 fn number(v: Option<f64>) -> String {
     match v {
+        Some(v) if v == 0.0 || (1e-3..1e7).contains(&v.abs()) => format!("{v:>15.6}"),
         Some(v) if v.is_finite() => format!("{v:>15.6e}"),
         _ => format!("{:>15}", "-"),
     }
@@ -71,16 +72,17 @@ impl NodeLog {
         eprintln!("{}", "-".repeat(76));
     }
 
-    /// Print a row if it is due (`improved` forces one, marked `*`).
+    /// True when a row would be printed now (`improved` forces one).
+    pub fn due(&self, improved: bool) -> bool {
+        self.enabled && (improved || self.last.map_or(true, |t| t.elapsed() >= EVERY))
+    }
+
+    /// Print a row (marked `*` when the incumbent `improved`).
     pub fn row(&mut self, row: &LogRow, improved: bool) {
         if !self.enabled {
             return;
         }
         let now = Instant::now();
-        let due = improved || self.last.map_or(true, |t| now - t >= EVERY);
-        if !due {
-            return;
-        }
         self.last = Some(now);
         let gap = match row.gap {
             Some(g) if g.is_finite() => format!("{:>8.2}%", 100.0 * g),

@@ -7,14 +7,15 @@
 //! ```
 //! use riskcone_backends::{BranchAndBound, Solver, SolveOptions, Status};
 //! use riskcone_dsl::Model;
-//! // max 5a + 4b + 3c  s.t.  2a + 3b + c <= 5,  a, b, c binary: optimum a = c = 1, value 8.
+//! // max 5a + 4b + 3c  s.t.  2a + 3b + c <= 5,  a, b, c binary: of the 8 choices the best
+//! // feasible one is a = b = 1 (weight 5, value 9); all three weigh 6.
 //! let mut m = Model::new();
 //! let (a, b, c) = (m.add_binary("a").unwrap(), m.add_binary("b").unwrap(), m.add_binary("c").unwrap());
 //! m.add((2.0 * a + 3.0 * b + c).leq(5.0)).unwrap();
 //! m.maximize(5.0 * a + 4.0 * b + 3.0 * c);
 //! let sol = BranchAndBound::new().solve(&m.compile().unwrap(), &SolveOptions::default()).unwrap();
 //! assert_eq!(sol.status, Status::Optimal);
-//! assert!((sol.objective.unwrap() - 8.0).abs() < 1e-6);
+//! assert!((sol.objective.unwrap() - 9.0).abs() < 1e-6);
 //! ```
 //!
 //! # The algorithm
@@ -86,8 +87,7 @@ pub use clarabel_relaxation::{ClarabelRelaxation, ClarabelSession};
 pub use gap::mip_gap;
 pub use heuristic::POINT_FEAS_TOL;
 pub use relaxation::{
-    IntegerBoundRows, NodeRelaxation, RelaxStatus, Relaxation, RelaxationProblem,
-    RelaxationSession,
+    IntegerBoundRows, NodeRelaxation, RelaxStatus, Relaxation, RelaxationProblem, RelaxationSession,
 };
 
 use crate::error::SolverError;
@@ -188,7 +188,9 @@ mod tests {
 
     /// max sum v_i z_i s.t. sum w_i z_i <= cap over 12 binaries (a knapsack).
     fn knapsack() -> ConeProgram {
-        let v = [10.0, 13.0, 7.0, 8.0, 11.0, 9.0, 12.0, 6.0, 5.0, 14.0, 4.0, 3.0];
+        let v = [
+            10.0, 13.0, 7.0, 8.0, 11.0, 9.0, 12.0, 6.0, 5.0, 14.0, 4.0, 3.0,
+        ];
         let w = [5.0, 7.0, 4.0, 4.5, 6.0, 5.0, 6.5, 3.5, 3.0, 8.0, 2.5, 2.0];
         let mut m = Model::new();
         let z = m.add_binary_vector("z", v.len()).unwrap();
@@ -202,7 +204,9 @@ mod tests {
     #[test]
     fn general_integers_reach_the_hand_computed_optimum() {
         let (p, k, j) = two_integers();
-        let sol = BranchAndBound::new().solve(&p, &SolveOptions::default()).unwrap();
+        let sol = BranchAndBound::new()
+            .solve(&p, &SolveOptions::default())
+            .unwrap();
         assert_eq!(sol.status, Status::Optimal);
         assert_eq!((sol.value(k), sol.value(j)), (2.0, -1.0));
         assert!((sol.objective.unwrap() - 0.25).abs() < 1e-7);
@@ -230,7 +234,9 @@ mod tests {
     #[test]
     fn threads_give_the_same_optimum_and_runs_repeat_exactly() {
         let p = knapsack();
-        let one = BranchAndBound::new().solve(&p, &SolveOptions::default()).unwrap();
+        let one = BranchAndBound::new()
+            .solve(&p, &SolveOptions::default())
+            .unwrap();
         let o2 = SolveOptions {
             threads: 2,
             ..SolveOptions::default()
@@ -390,7 +396,9 @@ mod tests {
         let sol = BranchAndBound::with_relaxation(flaky)
             .solve(&p, &SolveOptions::default())
             .unwrap();
-        let reference = Enumerate::default().solve(&p, &SolveOptions::default()).unwrap();
+        let reference = Enumerate::default()
+            .solve(&p, &SolveOptions::default())
+            .unwrap();
         assert_eq!(sol.status, Status::Optimal);
         assert!((sol.objective.unwrap() - reference.objective.unwrap()).abs() < 1e-6);
     }
@@ -401,7 +409,9 @@ mod tests {
         // z0 = 1 relaxation failing the search cannot prove it: NumericalError, with the best
         // z0 = 0 point and a bound that still covers the true optimum.
         let p = knapsack();
-        let reference = Enumerate::default().solve(&p, &SolveOptions::default()).unwrap();
+        let reference = Enumerate::default()
+            .solve(&p, &SolveOptions::default())
+            .unwrap();
         assert_eq!(reference.x[0], 1.0);
         let mut without = p.clone();
         let row = without.bound_rows[0].upper.unwrap();

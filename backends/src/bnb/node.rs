@@ -196,7 +196,10 @@ mod tests {
         let (root_lo, root_up) = (vec![0.0, 0.0, 0.0], vec![1.0, 1.0, 5.0]);
         let (mut lo, mut up) = (root_lo.clone(), root_up.clone());
         b.apply(&mut lo, &mut up);
-        assert_eq!((lo.clone(), up.clone()), (vec![0.0, 0.0, 2.0], vec![0.0, 1.0, 3.0]));
+        assert_eq!(
+            (lo.clone(), up.clone()),
+            (vec![0.0, 0.0, 2.0], vec![0.0, 1.0, 3.0])
+        );
         b.restore(&mut lo, &mut up, &root_lo, &root_up);
         assert_eq!((lo, up), (root_lo, root_up));
     }

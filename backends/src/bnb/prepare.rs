@@ -27,15 +27,6 @@ pub(crate) struct Prepared<'a> {
     pub integer_of: Vec<Option<usize>>,
 }
 
-/// What preparation found.
-#[derive(Clone, Debug)]
-pub(crate) enum Preparation<'a> {
-    /// Ready to search.
-    Ready(Prepared<'a>),
-    /// Some integer has no integral value within its bounds.
-    Infeasible,
-}
-
 /// Which side of a variable a bound row holds.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Side {
@@ -64,17 +55,20 @@ fn is_bound_row(
     }
 }
 
-/// Find or make the bound rows of every integer and the root bounds.
+/// Find or make the bound rows of every integer and the root bounds; `None` when some
+/// integer has no integral value within its bounds (the program is infeasible).
 pub(crate) fn prepare<'a>(
     program: &'a ConeProgram,
     int_tol: f64,
-) -> Result<Preparation<'a>, SolverError> {
+) -> Result<Option<Prepared<'a>>, SolverError> {
     let m = program.m();
     let mut nonnegative = vec![false; m];
     let mut start = 0;
     for cone in &program.cones {
         if let Cone::Nonnegative(d) = cone {
-            nonnegative[start..start + d].iter_mut().for_each(|v| *v = true);
+            nonnegative[start..start + d]
+                .iter_mut()
+                .for_each(|v| *v = true);
         }
         start += cone.dim();
     }
@@ -129,19 +123,14 @@ pub(crate) fn prepare<'a>(
         upper.push((hi + int_tol).floor());
     }
     if lower.iter().zip(&upper).any(|(l, u)| l > u) {
-        return Ok(Preparation::Infeasible);
+        return Ok(None);
     }
     let program = if missing.is_empty() {
         Cow::Borrowed(program)
     } else {
-        Cow::Owned(append_bound_rows(
-            program,
-            &missing,
-            &integer_of,
-            &mut rows,
-        ))
+        Cow::Owned(append_bound_rows(program, &missing, &integer_of, &mut rows))
     };
-    Ok(Preparation::Ready(Prepared {
+    Ok(Some(Prepared {
         program,
         rows,
         lower,
@@ -177,7 +166,14 @@ fn append_bound_rows(
             statement,
             index: i,
             tags: RowTags {
-                role: Some(if side == Side::Lower { "x >= lb" } else { "x <= ub" }.into()),
+                role: Some(
+                    if side == Side::Lower {
+                        "x >= lb"
+                    } else {
+                        "x <= ub"
+                    }
+                    .into(),
+                ),
                 ..RowTags::default()
             },
         });
@@ -212,14 +208,18 @@ mod tests {
         let z = m.add_binary("z").unwrap();
         m.minimize(x + k + z);
         let p = m.compile().unwrap();
-        let Preparation::Ready(prep) = prepare(&p, 1e-6).unwrap() else {
-            panic!("feasible bounds")
-        };
+        let prep = prepare(&p, 1e-6).unwrap().expect("feasible bounds");
         assert!(matches!(prep.program, Cow::Borrowed(_)));
         assert_eq!(prep.lower, vec![0.0, 0.0]);
         assert_eq!(prep.upper, vec![3.0, 1.0]);
-        assert_eq!(prep.rows[0].lower_row, p.bound_rows[k.index()].lower.unwrap());
-        assert_eq!(prep.rows[1].upper_row, p.bound_rows[z.index()].upper.unwrap());
+        assert_eq!(
+            prep.rows[0].lower_row,
+            p.bound_rows[k.index()].lower.unwrap()
+        );
+        assert_eq!(
+            prep.rows[1].upper_row,
+            p.bound_rows[z.index()].upper.unwrap()
+        );
         assert_eq!(prep.integer_of[x.index()], None);
         assert_eq!(prep.integer_of[z.index()], Some(1));
     }
@@ -231,9 +231,7 @@ mod tests {
         m.minimize(k * 1.0);
         let mut p = m.compile().unwrap();
         p.bound_rows[k.index()].upper = None;
-        let Preparation::Ready(prep) = prepare(&p, 1e-6).unwrap() else {
-            panic!("feasible bounds")
-        };
+        let prep = prepare(&p, 1e-6).unwrap().expect("feasible bounds");
         let q = prep.program.as_ref();
         assert_eq!(q.m(), p.m() + 1);
         assert!(q.check().is_ok());
@@ -250,7 +248,7 @@ mod tests {
         let k = m.add_integer("k", 0.2, 0.8).unwrap();
         m.minimize(k * 1.0);
         let p = m.compile().unwrap();
-        assert!(matches!(prepare(&p, 1e-6), Ok(Preparation::Infeasible)));
+        assert!(matches!(prepare(&p, 1e-6), Ok(None)));
 
         let mut m = Model::new();
         let x = m.add_var("x").unwrap();

@@ -7,7 +7,7 @@ use super::gap::{allowed_gap, mip_gap, proven, prunable};
 use super::heuristic::initial_incumbent;
 use super::log::{LogRow, NodeLog};
 use super::node::{Node, OpenNodes};
-use super::prepare::{prepare, Preparation, Prepared};
+use super::prepare::{prepare, Prepared};
 use super::relaxation::{Relaxation, RelaxationProblem};
 use crate::clarabel_backend::check_program;
 use crate::error::SolverError;
@@ -99,7 +99,12 @@ impl Tree {
     }
 
     /// Apply one evaluation, in batch order.
-    fn apply(&mut self, node: Node, ev: Evaluation, options: &SolveOptions) -> (bool, Option<Stop>) {
+    fn apply(
+        &mut self,
+        node: Node,
+        ev: Evaluation,
+        options: &SolveOptions,
+    ) -> (bool, Option<Stop>) {
         let improved = self.offer(ev.candidate);
         self.last_depth = node.depth;
         if !matches!(ev.outcome, Outcome::TimedOut) {
@@ -221,8 +226,8 @@ fn run<S: Relaxation>(
     deadline: Option<Instant>,
 ) -> Result<(Solution, bool), SolverError> {
     let prep: Prepared<'_> = match prepare(program, options.int_tol)? {
-        Preparation::Ready(p) => p,
-        Preparation::Infeasible => {
+        Some(p) => p,
+        None => {
             let stats = SolveStats {
                 solve_time_s: start.elapsed().as_secs_f64(),
                 ..SolveStats::default()
@@ -276,7 +281,7 @@ fn run<S: Relaxation>(
     let mut tree = Tree::new();
     if let Some(x0) = &options.initial_solution {
         let c = initial_incumbent(&mut workers[0], &ctx, x0)?;
-        if tree.offer(c) {
+        if tree.offer(c) && log.due(true) {
             log.row(&tree.log_row(sign), true);
         }
     }
@@ -326,7 +331,9 @@ fn run<S: Relaxation>(
             improved |= better;
             stop = stop.or(s);
         }
-        log.row(&tree.log_row(sign), improved);
+        if log.due(improved) {
+            log.row(&tree.log_row(sign), improved);
+        }
         if let Some(s) = stop {
             break s;
         }
