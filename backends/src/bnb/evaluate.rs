@@ -57,7 +57,7 @@ impl Candidate {
 pub(crate) enum Outcome {
     /// The relaxation is infeasible: the node holds no point.
     Infeasible,
-    /// The relaxation is unbounded.
+    /// The root relaxation is unbounded.
     Unbounded,
     /// The deadline passed during the solve; the node is still open.
     TimedOut,
@@ -232,9 +232,11 @@ impl<S: RelaxationSession> Worker<S> {
         let r = self.relax(false);
         let outcome = match r.status {
             RelaxStatus::Infeasible => Outcome::Infeasible,
-            RelaxStatus::Unbounded => Outcome::Unbounded,
+            RelaxStatus::Unbounded if node.depth == 0 => Outcome::Unbounded,
             RelaxStatus::TimeLimit => Outcome::TimedOut,
-            RelaxStatus::Failed => Outcome::Failed {
+            // Below a bounded root every relaxation is bounded: "unbounded" there is a
+            // numerical failure like any other.
+            RelaxStatus::Unbounded | RelaxStatus::Failed => Outcome::Failed {
                 children: ctx.branching.branch_blind(node, &self.lower, &self.upper),
             },
             RelaxStatus::Solved => return self.after_solve(node, ctx, r.bound, round),
@@ -268,15 +270,6 @@ impl<S: RelaxationSession> Worker<S> {
                 tol,
                 &mut self.repairs,
             );
-            let mut children = ctx.branching.branch(
-                node,
-                bound,
-                &self.xint,
-                &self.lower,
-                &self.upper,
-                tol,
-                &self.repairs,
-            );
             // The rounding heuristic at the root, and wherever the point is repairable: then
             // the repaired point itself is usually feasible and as good as the bound, which
             // settles the node without a solve; otherwise a solve with the integers fixed.
@@ -304,12 +297,22 @@ impl<S: RelaxationSession> Worker<S> {
             } else {
                 None
             };
-            if candidate
+            let settled = candidate
                 .as_ref()
-                .is_some_and(|c| settles(c, bound, ctx.options))
-            {
-                children.clear();
-            }
+                .is_some_and(|c| settles(c, bound, ctx.options));
+            let children = if settled {
+                Vec::new()
+            } else {
+                ctx.branching.branch(
+                    node,
+                    bound,
+                    &self.xint,
+                    &self.lower,
+                    &self.upper,
+                    tol,
+                    &self.repairs,
+                )
+            };
             return Evaluation {
                 outcome: Outcome::Solved { bound, children },
                 candidate,

@@ -9,8 +9,10 @@ use super::evaluate::{Candidate, Context, Worker};
 use super::relaxation::RelaxationSession;
 use crate::error::SolverError;
 
-/// Largest constraint violation ([`ConeProgram::max_violation`](riskcone_dsl::ConeProgram::max_violation))
-/// at which a supplied point is accepted as it is.
+/// Largest constraint violation ([`ConeProgram::max_violation`]) at which a supplied point
+/// is accepted as it is.
+///
+/// [`ConeProgram::max_violation`]: riskcone_dsl::ConeProgram::max_violation
 pub const POINT_FEAS_TOL: f64 = 1e-6;
 
 /// An incumbent from a supplied point `x0`, when its integers are integral (within

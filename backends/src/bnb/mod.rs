@@ -10,7 +10,9 @@
 //! // max 5a + 4b + 3c  s.t.  2a + 3b + c <= 5,  a, b, c binary: of the 8 choices the best
 //! // feasible one is a = b = 1 (weight 5, value 9); all three weigh 6.
 //! let mut m = Model::new();
-//! let (a, b, c) = (m.add_binary("a").unwrap(), m.add_binary("b").unwrap(), m.add_binary("c").unwrap());
+//! let a = m.add_binary("a").unwrap();
+//! let b = m.add_binary("b").unwrap();
+//! let c = m.add_binary("c").unwrap();
 //! m.add((2.0 * a + 3.0 * b + c).leq(5.0)).unwrap();
 //! m.maximize(5.0 * a + 4.0 * b + 3.0 * c);
 //! let sol = BranchAndBound::new().solve(&m.compile().unwrap(), &SolveOptions::default()).unwrap();
@@ -27,10 +29,14 @@
 //!   nodes first among equal bounds (so the search dives from the best node).
 //! - **Branching** ([`BranchingRule`]): on one-hot groups when the program has verified ones
 //!   (one child per face, earliest time step first), otherwise on the most fractional integer.
+//!   Groups whose point already satisfies one face's Big-M rows (*repairable*) come last; a
+//!   node whose fractional groups are all repairable tries the repaired point at once, which
+//!   settles it when it is as good as the node's bound (obstacles that do not matter at a node
+//!   are never branched on there).
 //! - **Incumbents.** A node whose point is integral within `int_tol` is rounded and the point
 //!   verified by a solve with every integer fixed at its rounded value; the incumbent's
-//!   objective is [`ConeProgram::objective_value`](riskcone_dsl::ConeProgram::objective_value) at that point. A supplied
-//!   [`SolveOptions::initial_solution`](crate::SolveOptions::initial_solution) and a rounding of the root point are tried first.
+//!   objective is [`ConeProgram::objective_value`] at that point. A supplied
+//!   [`SolveOptions::initial_solution`] and a rounding of the root point are tried first.
 //! - **Parallel search** (`threads > 1`): batches of up to `threads` open nodes, taken in
 //!   selection order, are solved in parallel (node `i` of a batch on session `i`), and the
 //!   results are applied in batch order. Evaluation does not depend on the incumbent, so the
@@ -39,37 +45,50 @@
 //!
 //! # What "optimal" means
 //! Work is in the stored minimisation (`objective_sign *` the user's objective). A node is
-//! pruned when `bound + tol >= incumbent - allowed`, where `allowed =
-//! max(abs_gap, rel_gap * max(|incumbent|, 1e-10))` (so either gap being met suffices: CPLEX's
-//! relative gap `|incumbent - bound| / max(|incumbent|, 1e-10)`, see [`mip_gap`]) and
-//! `tol = 10 * feas_tol * max(1, |bound|)` is the accuracy of an interior-point objective: a
-//! relaxation that is within it of the incumbent is treated as no better. The relaxation's bound
-//! is the smaller of its primal and dual objectives. The reported `bound` is the smallest of
-//! the open nodes' bounds, the closed nodes' `bound + tol`, and the incumbent; with the tree
-//! exhausted it is within `allowed` of the incumbent, so [`Status::Optimal`](crate::Status::Optimal) is returned
-//! together with a gap that meets one of the two tolerances.
+//! pruned when `bound + tol >= incumbent - allowed`, where
+//! `allowed = max(abs_gap, rel_gap * max(|incumbent|, 1e-10))` (so either gap being met
+//! suffices: CPLEX's relative gap `|incumbent - bound| / max(|incumbent|, 1e-10)`, see
+//! [`mip_gap`]) and `tol = 10 * feas_tol * max(1, |bound|)` is the accuracy of an
+//! interior-point objective: a relaxation within it of the incumbent is treated as no better.
+//! A node's bound is the smaller of its relaxation's primal and dual objectives (and at least
+//! its parent's). The reported `bound` is the smallest of the open nodes' bounds, the closed
+//! nodes' `bound + tol` and the incumbent; with the tree exhausted it is within `allowed` of
+//! the incumbent, so [`Status::Optimal`] comes with a gap that meets one of the tolerances.
 //!
 //! # Limits and failures
-//! - Node limit ([`SolveOptions::node_limit`](crate::SolveOptions::node_limit), nodes = relaxations solved in the tree) and time
-//!   limit: [`Status::NodeLimit`](crate::Status::NodeLimit) / [`Status::TimeLimit`](crate::Status::TimeLimit) with the incumbent (if any), the bound
-//!   over the open nodes and the gap. The deadline also stops a relaxation in progress.
-//! - Infeasible relaxation at the root, or every node infeasible: [`Status::Infeasible`](crate::Status::Infeasible). An
-//!   integer whose bounds hold no integer makes the program infeasible without a solve.
+//! - Node limit ([`SolveOptions::node_limit`]; nodes are relaxations solved in the tree) and
+//!   time limit: [`Status::NodeLimit`] / [`Status::TimeLimit`] with the incumbent (if any),
+//!   the bound over the open nodes, and the gap. The deadline also stops a relaxation in
+//!   progress.
+//! - Root relaxation infeasible, or every node infeasible: [`Status::Infeasible`]. An integer
+//!   whose bounds hold no integer makes the program infeasible without a solve.
 //! - A relaxation that stops at reduced accuracy ("almost solved") counts as solved and sets
-//!   [`SolveStats::reduced_accuracy`](crate::SolveStats).
+//!   [`SolveStats::reduced_accuracy`].
 //! - A relaxation that fails (numerical error, insufficient progress, iteration limit), or
 //!   reports infeasibility or unboundedness only at reduced accuracy, is retried with a fresh
-//!   solver and more robust settings ([`RelaxationSession::retry`]); a reduced-accuracy
-//!   infeasibility that the retry confirms counts as infeasible. A relaxation that still fails
-//!   is never pruned as infeasible: the node is split further without a point (first group
-//!   with two free faces, else the first free integer halved), its children inheriting its
-//!   bound; a failed node with every integer fixed stays unresolved, its inherited bound part
-//!   of the final bound. With unresolved nodes the status is [`Status::Optimal`](crate::Status::Optimal) only if the
-//!   incumbent is within the gap of that bound anyway, and [`Status::NumericalError`](crate::Status::NumericalError) otherwise
+//!   solver and other settings ([`RelaxationSession::retry`]); a reduced-accuracy infeasibility
+//!   that the retry confirms counts as infeasible. A relaxation that still fails is never
+//!   pruned as infeasible: the node is split further without a point (the first group with two
+//!   free faces, else the first free integer halved), its children inheriting its bound; a
+//!   failed node with every integer fixed stays unresolved, its inherited bound part of the
+//!   final bound. With unresolved nodes the status is [`Status::Optimal`] only if the
+//!   incumbent is within the gap of that bound anyway, [`Status::NumericalError`] otherwise
 //!   (with the incumbent, bound and gap when there is an incumbent).
-//! - An unbounded relaxation: integers are bounded, so the program is unbounded exactly when it
-//!   is feasible; a second search with a zero objective decides between
-//!   [`Status::Unbounded`](crate::Status::Unbounded) and [`Status::Infeasible`](crate::Status::Infeasible) (no point is returned, as for Clarabel).
+//! - An unbounded relaxation: integers are bounded, so the program is unbounded exactly when
+//!   it is feasible; a second search with a zero objective decides between
+//!   [`Status::Unbounded`] and [`Status::Infeasible`] (no point is returned, as for Clarabel).
+//!
+//! [`Solver`]: crate::Solver
+//! [`ConeProgram::objective_value`]: riskcone_dsl::ConeProgram::objective_value
+//! [`SolveOptions::initial_solution`]: crate::SolveOptions::initial_solution
+//! [`SolveOptions::node_limit`]: crate::SolveOptions::node_limit
+//! [`SolveStats::reduced_accuracy`]: crate::SolveStats::reduced_accuracy
+//! [`Status::Optimal`]: crate::Status::Optimal
+//! [`Status::Infeasible`]: crate::Status::Infeasible
+//! [`Status::Unbounded`]: crate::Status::Unbounded
+//! [`Status::TimeLimit`]: crate::Status::TimeLimit
+//! [`Status::NodeLimit`]: crate::Status::NodeLimit
+//! [`Status::NumericalError`]: crate::Status::NumericalError
 
 mod branching;
 mod clarabel_relaxation;
@@ -101,7 +120,8 @@ use riskcone_dsl::ConeProgram;
 /// use riskcone_backends::bnb::{BranchAndBound, BranchingRule, ClarabelRelaxation};
 /// let default = BranchAndBound::new();
 /// let plain: BranchAndBound<ClarabelRelaxation> =
-///     BranchAndBound::with_relaxation(ClarabelRelaxation::default()).branching(BranchingRule::MostFractional);
+///     BranchAndBound::with_relaxation(ClarabelRelaxation::default())
+///         .branching(BranchingRule::MostFractional);
 /// assert_eq!(default.branching_rule(), BranchingRule::Auto);
 /// assert_eq!(plain.branching_rule(), BranchingRule::MostFractional);
 /// ```
@@ -212,6 +232,22 @@ mod tests {
         assert!((sol.objective.unwrap() - 0.25).abs() < 1e-7);
         assert!(sol.gap.unwrap() <= 1e-4);
         assert!(sol.bound.unwrap() <= sol.objective.unwrap() + 1e-12);
+    }
+
+    #[test]
+    fn programs_without_bound_rows_get_their_own() {
+        // The same program with the integers' bound rows forgotten (as a program from
+        // elsewhere might be): rows are appended from the variable bounds, same optimum.
+        let (mut p, k, j) = two_integers();
+        for v in [k, j] {
+            p.bound_rows[v.index()] = Default::default();
+        }
+        let sol = BranchAndBound::new()
+            .solve(&p, &SolveOptions::default())
+            .unwrap();
+        assert_eq!(sol.status, Status::Optimal);
+        assert_eq!((sol.value(k), sol.value(j)), (2.0, -1.0));
+        assert!((sol.objective.unwrap() - 0.25).abs() < 1e-7);
     }
 
     #[test]
