@@ -7,7 +7,7 @@ use super::gap::{allowed_gap, mip_gap, proven, prunable};
 use super::heuristic::initial_incumbent;
 use super::log::{LogRow, NodeLog};
 use super::node::{Node, OpenNodes};
-use super::prepare::{prepare, Preparation, Prepared};
+use super::prepare::{prepare, Prepared};
 use super::relaxation::{Relaxation, RelaxationProblem};
 use crate::clarabel_backend::check_program;
 use crate::error::SolverError;
@@ -226,8 +226,8 @@ fn run<S: Relaxation>(
     deadline: Option<Instant>,
 ) -> Result<(Solution, bool), SolverError> {
     let prep: Prepared<'_> = match prepare(program, options.int_tol)? {
-        Preparation::Ready(p) => p,
-        Preparation::Infeasible => {
+        Some(p) => p,
+        None => {
             let stats = SolveStats {
                 solve_time_s: start.elapsed().as_secs_f64(),
                 ..SolveStats::default()
@@ -247,7 +247,7 @@ fn run<S: Relaxation>(
     let new_worker = || {
         relaxation
             .setup(&problem, options, deadline)
-            .map(|s| Worker::new(s, &prep))
+            .map(|s| Worker::new(s, &prep, branching.groups.len()))
     };
     let mut workers = vec![new_worker()?];
     let threads = options.threads;
@@ -281,7 +281,7 @@ fn run<S: Relaxation>(
     let mut tree = Tree::new();
     if let Some(x0) = &options.initial_solution {
         let c = initial_incumbent(&mut workers[0], &ctx, x0)?;
-        if tree.offer(c) {
+        if tree.offer(c) && log.due(true) {
             log.row(&tree.log_row(sign), true);
         }
     }
@@ -331,7 +331,9 @@ fn run<S: Relaxation>(
             improved |= better;
             stop = stop.or(s);
         }
-        log.row(&tree.log_row(sign), improved);
+        if log.due(improved) {
+            log.row(&tree.log_row(sign), improved);
+        }
         if let Some(s) = stop {
             break s;
         }
