@@ -1,12 +1,15 @@
-//! Branch and bound against SCIP on synthetic planning MISOCPs of about 32 and 128 binaries:
-//! median solve time and nodes of riskcone's `BranchAndBound`, and the same exported program
-//! solved by SCIP (pyscipopt, one thread, `benches/scip_time.py`) in the same run, as a ratio.
+//! Branch and bound against SCIP: median solve time and nodes of riskcone's `BranchAndBound`
+//! (relative gap 1e-6), and the same exported program (CBF) solved by SCIP (pyscipopt, one
+//! thread, `benches/scip_time.py`) in the same run, as a ratio. Instances: the four Gaussian
+//! planners of the paper on scene 1 (when `RISKCONE_SCENE1` or the default path has the data)
+//! and synthetic planning MISOCPs of exactly 32 and 128 binaries.
 //!
 //! `cargo run --release --example bench_bnb [-- --repeat 7]`
 //!
-//! An instance: a planar double integrator (the paper's dynamics and limits), 8 steps, and J
-//! uncertain boxes near the straight path, each face with a Gaussian coefficient, avoided by
-//! a joint chance constraint (eps = 0.05, Boole), M derived by LP bounds.
+//! A synthetic instance: a planar double integrator (the paper's dynamics and limits), 8 steps,
+//! and J = 1 or 4 uncertain boxes near the straight path, each face with a Gaussian
+//! coefficient, avoided by a joint chance constraint (eps = 0.05, Boole), M derived by LP
+//! bounds, presolve off (so 4 binaries per obstacle and step: 32 and 128).
 
 use nalgebra::{dmatrix, dvector, DMatrix, DVector};
 use rand::rngs::StdRng;
@@ -17,6 +20,7 @@ use riskcone::dsl::risk::{
     UncertainPolytope,
 };
 use riskcone::dsl::uncertainty::Gaussian;
+use riskcone::planners::{self, Method, PlannerOptions};
 use riskcone::prelude::*;
 use std::process::Command;
 use std::time::Instant;
@@ -27,6 +31,7 @@ fn instance(obstacles: usize, seed: u64) -> Result<ConeProgram, Box<dyn std::err
     let b = dmatrix![dt * dt / 2.0, 0.0; 0.0, dt * dt / 2.0; dt, 0.0; 0.0, dt];
     let horizon = 8;
     let mut m = Model::new();
+    m.set_compile_options(riskcone::dsl::CompileOptions { presolve: false });
     let traj = m.add_dynamics("x", "u", &Dynamics::lti(a, b)?, &DVector::zeros(4), horizon)?;
     // The paper's diamond limits on velocity (c1 = 0.5, c2 = 11.1) and input (t1, t2, t3).
     let (c1, c2) = (0.5, 100.0 / 9.0);
@@ -109,9 +114,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         rel_gap: gap,
         ..SolveOptions::default()
     };
-    println!("instance        binaries  bnb median   nodes   objective       SCIP median  SCIP obj        ratio");
-    for (name, obstacles) in [("J=3", 3), ("J=10", 10)] {
-        let program = instance(obstacles, 1)?;
+    println!(
+        "instance           binaries  bnb median     nodes  objective        SCIP median   SCIP objective   ratio"
+    );
+    let mut instances: Vec<(String, ConeProgram)> = Vec::new();
+    match riskcone::scene::Scene::load(riskcone::scene::Scene::scene1_path()) {
+        Ok(scene) => {
+            for method in [Method::Mta, Method::Mra, Method::Cvar, Method::Cvarr] {
+                let planner = planners::build(&scene, method, &PlannerOptions::default())?;
+                instances.push((format!("scene 1 {method:?}"), planner.program));
+            }
+        }
+        Err(e) => println!("(scene 1 skipped: {e})"),
+    }
+    instances.push(("synthetic J=1".into(), instance(1, 1)?));
+    instances.push(("synthetic J=4".into(), instance(4, 1)?));
+    for (name, program) in instances {
         let mut times = Vec::new();
         let mut last = None;
         for _ in 0..repeat {
@@ -122,7 +140,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let sol = last.ok_or("no run")?;
         let ours = median(times);
-        let path = std::env::temp_dir().join(format!("riskcone-bench-{obstacles}.cbf"));
+        let path =
+            std::env::temp_dir().join(format!("riskcone-bench-{}.cbf", name.replace(' ', "_")));
         std::fs::write(&path, riskcone::dsl::cbf::to_cbf_string(&program)?)?;
         let scip = Command::new("python3")
             .args([
@@ -131,7 +150,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 "--gap",
             ])
             .arg(gap.to_string())
-            .args(["--repeat", &repeat.min(5).to_string()])
+            .args(["--repeat", &repeat.min(3).to_string()])
             .output();
         let (scip_t, scip_obj) = match scip {
             Ok(out) if out.status.success() => {
@@ -141,12 +160,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             _ => (None, None),
         };
         println!(
-            "{name:<15} {:>8}  {:>9.2} ms {:>7}   {:<14.8}  {:>9}  {:<14}  {}",
+            "{name:<18} {:>8}  {:>9.2} ms {:>7}  {:<15.8}  {:>11}  {:<15}  {}",
             program.num_binaries(),
             ours * 1e3,
             sol.stats.nodes,
             sol.objective.unwrap_or(f64::NAN),
-            scip_t.map_or("n/a".into(), |t| format!("{:.2} ms", t * 1e3)),
+            scip_t.map_or("n/a".into(), |t| format!("{:.1} ms", t * 1e3)),
             scip_obj.map_or("n/a".into(), |o| format!("{o:.8}")),
             scip_t.map_or("n/a (pip install pyscipopt)".into(), |t| format!(
                 "{:.1}x",

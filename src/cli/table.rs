@@ -34,9 +34,10 @@ pub struct TableArgs {
     /// Relative optimality gap of branch and bound.
     #[arg(long, default_value_t = 1e-6)]
     pub gap: f64,
-    /// Time limit per solve in seconds.
-    #[arg(long)]
-    pub time_limit: Option<f64>,
+    /// Time limit per solve in seconds (default 20): a row that hits it reports the best plan
+    /// found, its proven bound and gap, with status `time_limit`.
+    #[arg(long, default_value_t = 20.0)]
+    pub time_limit: f64,
     /// Print a JSON array, one object per row.
     #[arg(long)]
     pub json: bool,
@@ -141,7 +142,7 @@ pub fn compute(
 ) -> Result<(Vec<PlanResult>, Vec<TableRow>), Box<dyn std::error::Error>> {
     let faces: FaceConvention = args.faces.into();
     let solver = default_solver();
-    let options = default_solve_options(args.gap, args.time_limit);
+    let options = default_solve_options(args.gap, Some(args.time_limit));
     let mut plans = Vec::new();
     for (method, opts) in variants(faces) {
         let planner = build(scene, method, &opts)?;
