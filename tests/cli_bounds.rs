@@ -52,3 +52,23 @@ fn undefined_input_exits_non_zero_with_the_reason() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn bounds_svg_draws_both_constants() {
+    let path = std::env::temp_dir().join(format!("riskcone-bounds-{}.svg", std::process::id()));
+    let out = riskcone(&[
+        "bounds",
+        "--n",
+        "1751",
+        "--eps",
+        "0.05",
+        "--svg",
+        path.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let svg = std::fs::read_to_string(&path).unwrap();
+    assert!(svg.starts_with("<svg"));
+    assert!(svg.matches("<polyline points=").count() >= 2);
+    assert!(svg.contains("C1, n-dim bound") && svg.contains("C2, 1-D bound"));
+    let _ = std::fs::remove_file(&path);
+}

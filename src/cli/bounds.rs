@@ -28,6 +28,10 @@ pub struct BoundsArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Draw C1 (n-dimensional bound, dimension `--dim`) and C2 (one-dimensional) against N
+    /// at the given beta_mean, as the paper's figure comparing them, into this SVG file.
+    #[arg(long)]
+    pub svg: Option<std::path::PathBuf>,
 }
 
 /// The printed constants.
@@ -64,9 +68,55 @@ pub fn compute(args: &BoundsArgs) -> Result<Bounds, Box<dyn std::error::Error>> 
     })
 }
 
+/// The SVG of C1 and C2 against N (log scale), N from 20 (or `dim + 2`) to 10^4.
+pub fn constants_svg(dim: usize, beta_mean: f64) -> Result<String, Box<dyn std::error::Error>> {
+    use crate::plot::svg::{Canvas, Style};
+    use nalgebra::Vector2;
+    // From N = 20 (or dim + 2): below it C1 explodes and hides both curves.
+    let lo = ((dim + 2).max(20) as f64).log10();
+    let grid: Vec<f64> = (0..=120)
+        .map(|i| lo + (4.0 - lo) * i as f64 / 120.0)
+        .collect();
+    let mut c1s = Vec::with_capacity(grid.len());
+    let mut c2s = Vec::with_capacity(grid.len());
+    for &l in &grid {
+        let n = 10f64.powf(l).round() as usize;
+        c1s.push(Vector2::new(l, c1(n, dim, beta_mean)?));
+        c2s.push(Vector2::new(l, c2(n, beta_mean)?));
+    }
+    let top = c1s.iter().chain(&c2s).map(|p| p.y).fold(0.0f64, f64::max);
+    let mut canvas = Canvas::chart(
+        (lo, 4.0),
+        (0.0, top * 1.05),
+        900.0,
+        560.0,
+        200.0,
+        ("log10 N (samples of the mode)", "constant"),
+    );
+    canvas.axes();
+    canvas.title(&format!(
+        "C1 (n = {dim}) and C2 against N, beta_mean = {beta_mean}"
+    ));
+    let (s1, s2) = (Style::stroke("#d62728", 2.0), Style::stroke("#1f77b4", 2.0));
+    canvas.polyline(&c1s, &s1);
+    canvas.polyline(&c2s, &s2);
+    canvas.legend(&[
+        (format!("C1, n-dim bound (n = {dim})"), s1),
+        ("C2, 1-D bound (r1)".into(), s2),
+    ]);
+    Ok(canvas.finish())
+}
+
 /// Run the command.
 pub fn run(args: &BoundsArgs) -> Result<(), Box<dyn std::error::Error>> {
     let b = compute(args)?;
+    if let Some(path) = &args.svg {
+        let beta_mean = args
+            .beta_mean
+            .unwrap_or(MomentBeta::split(args.beta)?.beta_mean());
+        std::fs::write(path, constants_svg(args.dim, beta_mean)?)
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
     if args.json {
         println!("{}", serde_json::to_string(&b)?);
     } else {

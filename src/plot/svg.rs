@@ -62,6 +62,9 @@ pub struct Canvas {
     min: Vector2<f64>,
     max: Vector2<f64>,
     scale: f64,
+    /// Pixels per unit on the y axis (equal to `scale` for maps in metres).
+    scale_y: f64,
+    labels: (String, String),
 }
 
 fn escape(text: &str) -> String {
@@ -103,6 +106,38 @@ impl Canvas {
             min: min - extra,
             max: max + extra,
             scale,
+            scale_y: scale,
+            labels: ("x (m)".into(), "y (m)".into()),
+        }
+    }
+
+    /// A chart canvas with independent scales on the two axes, showing `x_range` by `y_range`,
+    /// with axis labels (for curves such as the constants of the paper's remark against N).
+    pub fn chart(
+        x_range: (f64, f64),
+        y_range: (f64, f64),
+        width: f64,
+        height: f64,
+        right: f64,
+        labels: (&str, &str),
+    ) -> Self {
+        let margin = 60.0;
+        let (min, max) = (
+            Vector2::new(x_range.0, y_range.0),
+            Vector2::new(x_range.1, y_range.1),
+        );
+        let span = |a: f64, b: f64| if b > a { b - a } else { 1.0 };
+        Self {
+            body: String::new(),
+            width,
+            height,
+            margin,
+            right,
+            min,
+            max,
+            scale: (width - 2.0 * margin - right) / span(min.x, max.x),
+            scale_y: (height - 2.0 * margin) / span(min.y, max.y),
+            labels: (labels.0.into(), labels.1.into()),
         }
     }
 
@@ -110,7 +145,7 @@ impl Canvas {
     pub fn px(&self, p: &Vector2<f64>) -> (f64, f64) {
         (
             self.margin + (p.x - self.min.x) * self.scale,
-            self.height - self.margin - (p.y - self.min.y) * self.scale,
+            self.height - self.margin - (p.y - self.min.y) * self.scale_y,
         )
     }
 
@@ -171,8 +206,24 @@ impl Canvas {
             w - 2.0 * m,
             h - 2.0 * m
         );
-        let span = (self.max.x - self.min.x).max(self.max.y - self.min.y);
-        let step = nice_step(span / 8.0);
+        let (step_x, step_y) = if self.scale == self.scale_y {
+            let span = (self.max.x - self.min.x).max(self.max.y - self.min.y);
+            (nice_step(span / 8.0), nice_step(span / 8.0))
+        } else {
+            (
+                nice_step((self.max.x - self.min.x) / 8.0),
+                nice_step((self.max.y - self.min.y) / 8.0),
+            )
+        };
+        let label = |v: f64, step: f64| {
+            if step >= 1.0 {
+                format!("{v:.0}")
+            } else {
+                let digits = (-step.log10()).ceil() as usize;
+                format!("{v:.digits$}")
+            }
+        };
+        let step = step_x;
         let mut v = (self.min.x / step).ceil() * step;
         while v <= self.max.x {
             let (x, _) = self.px(&Vector2::new(v, self.min.y));
@@ -182,9 +233,10 @@ impl Canvas {
                 m,
                 h - m
             );
-            self.text(x, h - m + 16.0, 11.0, "middle", &format!("{v:.0}"));
+            self.text(x, h - m + 16.0, 11.0, "middle", &label(v, step));
             v += step;
         }
+        let step = step_y;
         let mut v = (self.min.y / step).ceil() * step;
         while v <= self.max.y {
             let (_, y) = self.px(&Vector2::new(self.min.x, v));
@@ -193,13 +245,14 @@ impl Canvas {
                 r##"<polyline points="{m},{y:.1} {},{y:.1}" stroke="#ddd" stroke-width="0.6"/>"##,
                 w - m
             );
-            self.text(m - 6.0, y + 4.0, 11.0, "end", &format!("{v:.0}"));
+            self.text(m - 6.0, y + 4.0, 11.0, "end", &label(v, step));
             v += step;
         }
-        self.text(w / 2.0, h - m + 36.0, 13.0, "middle", "x (m)");
+        let (xl, yl) = (self.labels.0.clone(), escape(&self.labels.1));
+        self.text(w / 2.0, h - m + 36.0, 13.0, "middle", &xl);
         let _ = writeln!(
             self.body,
-            r#"<text x="16" y="{:.1}" font-family="sans-serif" font-size="13" text-anchor="middle" transform="rotate(-90 16 {:.1})">y (m)</text>"#,
+            r#"<text x="16" y="{:.1}" font-family="sans-serif" font-size="13" text-anchor="middle" transform="rotate(-90 16 {:.1})">{yl}</text>"#,
             h / 2.0,
             h / 2.0
         );
