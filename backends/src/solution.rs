@@ -64,7 +64,7 @@ pub struct Solution {
     /// The best proven bound on the optimum (for a continuous solve, the objective itself).
     pub bound: Option<f64>,
     /// Relative gap `|objective - bound| / max(|objective|, 1e-10)`, CPLEX's definition (None when
-    /// either is missing).
+    /// either is missing); see [`crate::bnb::mip_gap`].
     pub gap: Option<f64>,
     /// The primal point, one value per column (empty when there is none).
     pub x: Vec<f64>,
@@ -110,9 +110,4 @@ impl Solution {
         }
         e.eval(&self.x)
     }
-}
-
-/// `|objective - bound| / max(1, |objective|)`.
-pub fn relative_gap(objective: f64, bound: f64) -> f64 {
-    (objective - bound).abs() / objective.abs().max(1.0)
 }
