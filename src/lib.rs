@@ -25,6 +25,7 @@ pub mod scene;
 
 pub use riskcone_backends as backends;
 pub use riskcone_dsl as dsl;
+pub use riskcone_macros::model;
 
 /// The names most programs need.
 pub mod prelude {

@@ -1,0 +1,743 @@
+//! Checks on the syntax tree before expansion: names (declared once, before use), index arity,
+//! literal risk levels, convexity of what is written, one objective. Every error is collected.
+
+use crate::ast::*;
+use crate::parse::single_ident;
+use proc_macro2::Span;
+use quote::ToTokens;
+use std::collections::HashMap;
+use syn::{BinOp, Expr, Ident, UnOp};
+
+/// What a model name stands for.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub enum SymKind {
+    /// A scalar variable (`var y;`).
+    Scalar,
+    /// A vector variable (`var z[3];`).
+    Vector,
+    /// The state of the trajectory (`x[t]`).
+    State,
+    /// The input of the trajectory (`u[t]`).
+    Input,
+}
+
+/// The declared variables.
+#[derive(Default)]
+pub struct Symbols {
+    /// Name to kind.
+    pub map: HashMap<String, SymKind>,
+}
+
+/// One use of a decision variable inside an expression.
+pub enum VarRef<'a> {
+    /// `y`
+    Scalar(&'a Ident),
+    /// `z` or `z[i]` / `z[a..b]`
+    Vector(&'a Ident, Option<&'a Expr>),
+    /// `x[t]`, `x[t][i]`, `x[t][a..b]` (state or input)
+    Signal(SymKind, &'a Ident, &'a Expr, Option<&'a Expr>),
+}
+
+/// Recognise a variable reference at `e` (not below it). `Some(Err)` for a wrong arity.
+pub fn var_ref<'a>(e: &'a Expr, syms: &Symbols) -> Option<syn::Result<VarRef<'a>>> {
+    let mut indices: Vec<&'a Expr> = Vec::new();
+    let mut base = e;
+    while let Expr::Index(ix) = base {
+        indices.push(&ix.index);
+        base = &ix.expr;
+    }
+    indices.reverse();
+    let Expr::Path(p) = base else { return None };
+    if p.qself.is_some() || p.path.segments.len() != 1 {
+        return None;
+    }
+    let ident = &p.path.segments[0].ident;
+    let kind = *syms.map.get(&ident.to_string())?;
+    let arity_error = |allowed: &str| {
+        Some(Err(syn::Error::new_spanned(
+            e,
+            format!(
+                "wrong number of indices for `{ident}`: {allowed}; this has {}",
+                indices.len()
+            ),
+        )))
+    };
+    match kind {
+        SymKind::Scalar => match indices.len() {
+            0 => Some(Ok(VarRef::Scalar(ident))),
+            _ => arity_error(&format!(
+                "`{ident}` is a scalar variable, write `{ident}` without an index"
+            )),
+        },
+        SymKind::Vector => match indices.len() {
+            0 => Some(Ok(VarRef::Vector(ident, None))),
+            1 => Some(Ok(VarRef::Vector(ident, Some(indices[0])))),
+            _ => arity_error(&format!(
+                "`{ident}` is a vector variable, write `{ident}`, `{ident}[i]` or `{ident}[a..b]`"
+            )),
+        },
+        SymKind::State | SymKind::Input => match indices.len() {
+            1 => Some(Ok(VarRef::Signal(kind, ident, indices[0], None))),
+            2 => Some(Ok(VarRef::Signal(kind, ident, indices[0], Some(indices[1])))),
+            _ => arity_error(&format!(
+                "`{ident}` is indexed by the step and optionally a component: write \
+                 `{ident}[t]`, `{ident}[t][i]` or `{ident}[t][a..b]`"
+            )),
+        },
+    }
+}
+
+/// The direct sub-expressions that the macro translates (others are left as written).
+pub fn children(e: &Expr) -> Vec<&Expr> {
+    match e {
+        Expr::Binary(b) => vec![&b.left, &b.right],
+        Expr::Unary(u) => vec![&u.expr],
+        Expr::Paren(p) => vec![&p.expr],
+        Expr::Group(g) => vec![&g.expr],
+        Expr::Call(c) => c.args.iter().collect(),
+        Expr::MethodCall(m) => std::iter::once(&*m.receiver).chain(m.args.iter()).collect(),
+        Expr::Closure(c) => vec![&c.body],
+        Expr::Reference(r) => vec![&r.expr],
+        Expr::Array(a) => a.elems.iter().collect(),
+        Expr::Tuple(t) => t.elems.iter().collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// Visit every variable reference in `e`.
+pub fn for_each_ref<'a>(
+    e: &'a Expr,
+    syms: &Symbols,
+    f: &mut dyn FnMut(&'a Expr, syn::Result<VarRef<'a>>),
+) {
+    if let Some(r) = var_ref(e, syms) {
+        f(e, r);
+        return;
+    }
+    for c in children(e) {
+        for_each_ref(c, syms, f);
+    }
+}
+
+/// True when `e` mentions a decision variable.
+pub fn contains_var(e: &Expr, syms: &Symbols) -> bool {
+    let mut found = false;
+    for_each_ref(e, syms, &mut |_, _| found = true);
+    found
+}
+
+/// `norm2(..)` call at the top of `e` (through parentheses): its argument.
+pub fn as_norm2(e: &Expr) -> Option<&Expr> {
+    match e {
+        Expr::Paren(p) => as_norm2(&p.expr),
+        Expr::Call(c) if c.args.len() == 1 => {
+            let f = single_ident(&c.func)?;
+            (f == "norm2").then(|| &c.args[0])
+        }
+        _ => None,
+    }
+}
+
+/// Whether `e` is a square (`e^2`, `sum_squares(v)`), anywhere below.
+fn find_square(e: &Expr) -> Option<&Expr> {
+    if is_square(e) {
+        return Some(e);
+    }
+    children(e).into_iter().find_map(find_square)
+}
+
+fn is_square(e: &Expr) -> bool {
+    match e {
+        Expr::MethodCall(m) => m.method == "__rc_square",
+        Expr::Call(c) => single_ident(&c.func).is_some_and(|f| f == "sum_squares"),
+        _ => false,
+    }
+}
+
+fn find_norm(e: &Expr) -> Option<&Expr> {
+    if as_norm2(e).is_some() {
+        return Some(e);
+    }
+    children(e).into_iter().find_map(find_norm)
+}
+
+/// The value of a numeric literal, possibly negated.
+pub fn literal_value(e: &Expr) -> Option<f64> {
+    match e {
+        Expr::Lit(l) => match &l.lit {
+            syn::Lit::Float(f) => f.base10_parse().ok(),
+            syn::Lit::Int(i) => i.base10_parse::<f64>().ok(),
+            _ => None,
+        },
+        Expr::Unary(u) if matches!(u.op, UnOp::Neg(_)) => literal_value(&u.expr).map(|v| -v),
+        Expr::Paren(p) => literal_value(&p.expr),
+        _ => None,
+    }
+}
+
+struct Checker<'s> {
+    errors: Vec<syn::Error>,
+    /// Declared names with the span of their declaration.
+    declared: HashMap<String, Span>,
+    /// Names that may be used now (states and inputs only after `dynamics`).
+    syms: Symbols,
+    /// Every declaration in the block, to tell "used before declared" from "unknown".
+    all: &'s Symbols,
+    horizon: Option<Ident>,
+    signals: HashMap<String, (SymKind, bool)>,
+    dynamics: Option<Span>,
+    objective: Option<Span>,
+    loop_vars: Vec<String>,
+}
+
+const RESERVED: &[&str] = &["model", "trajectory", "norm2", "sum_squares", "inf"];
+
+/// Every variable declared anywhere in the block (first pass).
+pub fn collect_symbols(items: &[Item], out: &mut Symbols) {
+    for item in items {
+        match item {
+            Item::Var(v) => {
+                let kind = if v.len.is_some() {
+                    SymKind::Vector
+                } else {
+                    SymKind::Scalar
+                };
+                out.map.entry(v.name.to_string()).or_insert(kind);
+            }
+            Item::Signal(s) => {
+                let kind = if s.keyword == "state" {
+                    SymKind::State
+                } else {
+                    SymKind::Input
+                };
+                out.map.entry(s.name.to_string()).or_insert(kind);
+            }
+            Item::For(f) => collect_symbols(&f.items, out),
+            _ => {}
+        }
+    }
+}
+
+/// Check the block; returns the symbol table and all errors.
+pub fn validate(input: &ModelInput, complete: bool) -> (Symbols, Vec<syn::Error>) {
+    let mut all = Symbols::default();
+    collect_symbols(&input.items, &mut all);
+    let mut c = Checker {
+        errors: Vec::new(),
+        declared: HashMap::new(),
+        syms: Symbols::default(),
+        all: &all,
+        horizon: None,
+        signals: HashMap::new(),
+        dynamics: None,
+        objective: None,
+        loop_vars: Vec::new(),
+    };
+    c.items(&input.items, 0);
+    for (name, (kind, _)) in &c.signals {
+        if c.dynamics.is_none() {
+            let what = if *kind == SymKind::State {
+                "state"
+            } else {
+                "input"
+            };
+            c.errors.push(syn::Error::new(
+                c.declared[name],
+                format!(
+                    "the {what} `{name}` has no dynamics: add \
+                     `dynamics x[t+1] == A * x[t] + B * u[t];` after the state and input"
+                ),
+            ));
+        }
+    }
+    // A statement that did not parse may be the objective: only a complete block lacks one.
+    if c.objective.is_none() && complete {
+        c.errors.push(syn::Error::new(
+            Span::call_site(),
+            "the model has no objective: add `minimize <expr>;` or `maximize <expr>;` \
+             (`minimize 0;` for a feasibility problem)",
+        ));
+    }
+    let errors = c.errors;
+    (all, errors)
+}
+
+impl Checker<'_> {
+    fn err(&mut self, span: Span, msg: impl std::fmt::Display) {
+        self.errors.push(syn::Error::new(span, msg));
+    }
+
+    fn err_at(&mut self, t: &dyn ToTokens, msg: impl std::fmt::Display) {
+        self.errors.push(syn::Error::new_spanned(t, msg));
+    }
+
+    fn declare(&mut self, name: &Ident, kind: Option<SymKind>) {
+        let s = name.to_string();
+        if RESERVED.contains(&s.as_str()) {
+            self.err_at(
+                name,
+                format!("`{s}` is reserved in model! (a field of the result or a built-in): rename it"),
+            );
+            return;
+        }
+        if let Some(first) = self.declared.get(&s).copied() {
+            let mut e = syn::Error::new_spanned(
+                name,
+                format!("the name `{s}` is declared twice: rename one of them (names are unique in a model)"),
+            );
+            e.combine(syn::Error::new(first, format!("`{s}` is first declared here")));
+            self.errors.push(e);
+            return;
+        }
+        self.declared.insert(s.clone(), name.span());
+        if let Some(k) = kind {
+            self.syms.map.insert(s, k);
+        }
+    }
+
+    fn items(&mut self, items: &[Item], depth: usize) {
+        for item in items {
+            self.item(item, depth);
+        }
+    }
+
+    fn item(&mut self, item: &Item, depth: usize) {
+        match item {
+            Item::Horizon { name, .. } => {
+                if depth > 0 {
+                    self.err_at(name, "declare the horizon at the top of model!, not inside `for`");
+                }
+                if self.horizon.is_some() {
+                    self.err_at(name, "a model has one horizon: remove this one");
+                }
+                self.declare(name, None);
+                self.horizon = Some(name.clone());
+            }
+            Item::Signal(s) => {
+                if depth > 0 {
+                    self.err_at(&s.name, "declare states and inputs outside `for`");
+                }
+                let kind = if s.keyword == "state" {
+                    SymKind::State
+                } else {
+                    SymKind::Input
+                };
+                if let Some((k, _)) = self.signals.values().find(|(k, _)| *k == kind) {
+                    let _ = k;
+                    self.err_at(
+                        &s.name,
+                        format!("a model has one {}: remove this one", s.keyword),
+                    );
+                }
+                if kind == SymKind::State && s.init.is_none() {
+                    self.err_at(
+                        &s.name,
+                        format!("the state needs its initial value: write `state {}[n] = x0;`", s.name),
+                    );
+                }
+                if self.dynamics.is_some() {
+                    self.err_at(&s.name, "declare states and inputs before `dynamics`");
+                }
+                self.declare(&s.name, None);
+                self.signals.insert(s.name.to_string(), (kind, false));
+            }
+            Item::Dynamics(d) => self.dynamics_item(d, depth),
+            Item::Var(v) => {
+                if depth > 0 {
+                    self.err_at(
+                        &v.name,
+                        format!(
+                            "declare variables outside `for` (one name per model): use a vector \
+                             `{} {}[n];` and index it",
+                            v.keyword, v.name
+                        ),
+                    );
+                }
+                if v.kind == VarKind::Integer && v.bounds.is_none() {
+                    self.err_at(
+                        &v.name,
+                        format!(
+                            "an integer variable needs finite bounds: write `integer {} in [lower, upper];`",
+                            v.name
+                        ),
+                    );
+                }
+                let kind = if v.len.is_some() {
+                    SymKind::Vector
+                } else {
+                    SymKind::Scalar
+                };
+                self.declare(&v.name, Some(kind));
+            }
+            Item::Constraint(c) => self.constraint(c),
+            Item::Risk(r) => {
+                self.clauses(&r.clauses, false);
+                self.mentions_var(&r.q, "the risk statement's q");
+            }
+            Item::Avoid(a) => self.avoid(a),
+            Item::Objective(o) => {
+                if let Some(first) = self.objective {
+                    let mut e =
+                        syn::Error::new_spanned(&o.keyword, "a model has one objective: remove one");
+                    e.combine(syn::Error::new(first, "the first objective is here"));
+                    self.errors.push(e);
+                }
+                if depth > 0 {
+                    self.err_at(&o.keyword, "state the objective outside `for`");
+                }
+                self.objective = Some(o.keyword.span());
+                self.check_refs(&o.expr);
+                if literal_value(&o.expr).is_none() {
+                    self.mentions_var(&o.expr, "the objective");
+                }
+                if let Some(n) = find_norm(&o.expr) {
+                    self.err_at(
+                        n,
+                        "norm2(..) is a constraint form: bound it with a new variable \
+                         (`var s; constraint norm2(v) <= s;`) and use `s` in the objective",
+                    );
+                }
+                self.objective_convexity(&o.expr, if o.maximize { -1.0 } else { 1.0 }, o.maximize);
+            }
+            Item::Presolve { .. } => {}
+            Item::For(f) => {
+                let names = crate::parse::pat_idents(&f.pat);
+                for n in &names {
+                    if self.all.map.contains_key(&n.to_string()) {
+                        self.err_at(
+                            n,
+                            format!("the loop variable `{n}` shadows the model variable `{n}`: rename it"),
+                        );
+                    }
+                }
+                self.loop_vars.extend(names.iter().map(|n| n.to_string()));
+                self.items(&f.items, depth + 1);
+                self.loop_vars.truncate(self.loop_vars.len() - names.len());
+                let _ = f.for_span;
+            }
+        }
+    }
+
+    fn dynamics_item(&mut self, d: &DynamicsItem, depth: usize) {
+        if depth > 0 {
+            self.err_at(&d.keyword, "state the dynamics outside `for` (they cover every step)");
+        }
+        if self.dynamics.is_some() {
+            self.err_at(&d.keyword, "a model has one `dynamics` statement: remove this one");
+            return;
+        }
+        if self.horizon.is_none() {
+            self.err_at(
+                &d.keyword,
+                "dynamics need a horizon: add `horizon T = <steps>;` before them",
+            );
+        }
+        let check = |this: &mut Self, name: &Ident, want: SymKind, decl: &str| match this
+            .signals
+            .get(&name.to_string())
+        {
+            Some((k, _)) if *k == want => {}
+            _ => this.err_at(
+                name,
+                format!(
+                    "`{name}` is not a {decl} of this model: declare it with `{decl} {name}[n]{}` \
+                     before the dynamics, or fix the name",
+                    if want == SymKind::State { " = x0;" } else { ";" }
+                ),
+            ),
+        };
+        check(self, &d.next_state, SymKind::State, "state");
+        check(self, &d.state, SymKind::State, "state");
+        check(self, &d.input, SymKind::Input, "input");
+        if d.next_state != d.state {
+            self.err_at(
+                &d.state,
+                format!("the same state on both sides: `{0}[t+1] == A * {0}[t] + ..`", d.next_state),
+            );
+        }
+        self.dynamics = Some(d.keyword.span());
+        for (name, (kind, _)) in self.signals.clone() {
+            self.syms.map.insert(name, kind);
+        }
+        let _ = &d.equation;
+    }
+
+    /// Arity and declaration order of every reference in `e`.
+    fn check_refs(&mut self, e: &Expr) {
+        let mut errs = Vec::new();
+        for_each_ref(e, self.all, &mut |node, r| {
+            let name = match &r {
+                Ok(VarRef::Scalar(i)) | Ok(VarRef::Vector(i, _)) | Ok(VarRef::Signal(_, i, _, _)) => {
+                    (*i).clone()
+                }
+                Err(_) => match single_ident(base_of(node)) {
+                    Some(i) => i,
+                    None => return,
+                },
+            };
+            if let Err(e) = r {
+                errs.push(e);
+                return;
+            }
+            if !self.syms.map.contains_key(&name.to_string()) {
+                let msg = match self.all.map.get(&name.to_string()) {
+                    Some(SymKind::State) | Some(SymKind::Input) => format!(
+                        "`{name}` is used before the `dynamics` statement that creates it: move \
+                         this statement after `dynamics`"
+                    ),
+                    _ => format!("`{name}` is used before its declaration: move the declaration up"),
+                };
+                errs.push(syn::Error::new_spanned(&name, msg));
+            }
+        });
+        self.errors.extend(errs);
+    }
+
+    /// The statement must mention at least one decision variable; the usual cause is a
+    /// misspelt or undeclared name, which the error points at.
+    fn mentions_var(&mut self, e: &Expr, what: &str) {
+        if contains_var(e, self.all) {
+            return;
+        }
+        let names: Vec<String> = {
+            let mut v: Vec<String> = self.all.map.keys().cloned().collect();
+            v.sort();
+            v
+        };
+        let list = if names.is_empty() {
+            "none are declared".to_string()
+        } else {
+            format!("the variables are {}", names.join(", "))
+        };
+        let target = first_candidate(e, &self.loop_vars, self.horizon.as_ref());
+        match target {
+            Some(id) => self.err_at(
+                &id,
+                format!(
+                    "unknown variable `{id}`: {what} mentions no decision variable ({list}); \
+                     declare it (`var {id};`, `var {id}[n];`, `binary {id};`) or fix the name"
+                ),
+            ),
+            None => self.err_at(
+                e,
+                format!("{what} mentions no decision variable ({list}): use one of them"),
+            ),
+        }
+    }
+
+    fn constraint(&mut self, c: &ConstraintItem) {
+        self.check_refs(&c.lhs);
+        self.check_refs(&c.rhs);
+        self.mentions_var(&c.whole, "this constraint");
+        let (ln, rn) = (as_norm2(&c.lhs), as_norm2(&c.rhs));
+        let convex_form = "the only cone form is `norm2(v) <= t` (or `t >= norm2(v)`), the \
+                           second-order cone";
+        match (ln, rn, c.cmp) {
+            (Some(_), Some(_), _) => self.err_at(
+                &c.whole,
+                format!("a norm on both sides is not convex: {convex_form}"),
+            ),
+            (Some(_), None, Cmp::Le) | (None, Some(_), Cmp::Ge) => {}
+            (Some(_), None, Cmp::Ge) | (None, Some(_), Cmp::Le) => self.err_at(
+                &c.whole,
+                format!(
+                    "nonconvex constraint: a norm bounded from below (`norm2(v) >= t`) keeps v \
+                     outside a ball, which is not convex; {convex_form}. To stay outside a \
+                     region, use an `avoid` statement"
+                ),
+            ),
+            (Some(_), None, Cmp::Eq) | (None, Some(_), Cmp::Eq) => self.err_at(
+                &c.whole,
+                format!("nonconvex constraint: `norm2(v) == t` is a sphere; {convex_form}"),
+            ),
+            (None, None, _) => {
+                if let Some(n) = find_norm(&c.lhs).or_else(|| find_norm(&c.rhs)) {
+                    self.err_at(
+                        n,
+                        "norm2(..) must stand alone on one side: write `norm2(v) <= t` \
+                         (scale t, not the norm)",
+                    );
+                }
+            }
+        }
+        let small_side = match c.cmp {
+            Cmp::Le => Some(&c.lhs),
+            Cmp::Ge => Some(&c.rhs),
+            Cmp::Eq => None,
+        };
+        for side in [&c.lhs, &c.rhs] {
+            if let Some(sq) = find_square(side) {
+                if small_side.is_some_and(|s| std::ptr::eq(s, side)) {
+                    self.err_at(
+                        sq,
+                        "a quadratic constraint is written as a cone in model!: \
+                         `e^2 <= t` becomes `norm2([e]) <= sqrt(t)` for a constant t, or \
+                         bound a sum of squares with `norm2(v) <= r`",
+                    );
+                } else {
+                    self.err_at(
+                        sq,
+                        "nonconvex constraint: a square on the greater side of `<=` (or in `==`) \
+                         bounds a convex function from below; move it to the smaller side as \
+                         `norm2(..) <= ..` or drop it",
+                    );
+                }
+            }
+        }
+    }
+
+    /// Squares must have positive sign in `minimize`, negative in `maximize`.
+    fn objective_convexity(&mut self, e: &Expr, sign: f64, maximize: bool) {
+        match e {
+            Expr::Binary(b) => match b.op {
+                BinOp::Add(_) => {
+                    self.objective_convexity(&b.left, sign, maximize);
+                    self.objective_convexity(&b.right, sign, maximize);
+                }
+                BinOp::Sub(_) => {
+                    self.objective_convexity(&b.left, sign, maximize);
+                    self.objective_convexity(&b.right, -sign, maximize);
+                }
+                BinOp::Mul(_) => {
+                    if let Some(k) = literal_value(&b.left) {
+                        self.objective_convexity(&b.right, sign * k.signum(), maximize);
+                    } else if let Some(k) = literal_value(&b.right) {
+                        self.objective_convexity(&b.left, sign * k.signum(), maximize);
+                    }
+                    // Coefficients from Rust values are checked when the model compiles.
+                }
+                _ => {}
+            },
+            Expr::Unary(u) if matches!(u.op, UnOp::Neg(_)) => {
+                self.objective_convexity(&u.expr, -sign, maximize)
+            }
+            Expr::Paren(p) => self.objective_convexity(&p.expr, sign, maximize),
+            _ if is_square(e) && sign < 0.0 => {
+                let (verb, want) = if maximize {
+                    ("maximize", "concave: squares with negative coefficients")
+                } else {
+                    ("minimize", "convex: squares with positive coefficients")
+                };
+                self.err_at(
+                    e,
+                    format!(
+                        "nonconvex objective: this square has the wrong sign to {verb}; the \
+                         objective must be {want}"
+                    ),
+                );
+            }
+            _ => {}
+        }
+    }
+
+    fn clauses(&mut self, c: &RiskClauses, avoid: bool) {
+        if let Some(v) = literal_value(&c.eps) {
+            if !(v > 0.0 && v < 0.5) {
+                self.err_at(
+                    &c.eps,
+                    format!(
+                        "eps = {v} is outside (0, 0.5): a risk level is a small probability \
+                         (e.g. 0.05), and the cone reformulation needs eps < 0.5 (Gamma > 0)"
+                    ),
+                );
+            }
+        }
+        if let MomentsSpec::Robust { beta, keyword, .. } = &c.moments {
+            let check = |this: &mut Self, e: &Expr, name: &str| {
+                if let Some(v) = literal_value(e) {
+                    if !(v > 0.0 && v < 1.0) {
+                        this.err_at(
+                            e,
+                            format!("{name} = {v} is outside (0, 1): it is a confidence level such as 1e-3"),
+                        );
+                    }
+                }
+            };
+            match beta {
+                Beta::Split(b) => check(self, b, "beta"),
+                Beta::Explicit(a, b) => {
+                    check(self, a, "beta_mean");
+                    check(self, b, "beta_cov");
+                    if let (Some(x), Some(y)) = (literal_value(a), literal_value(b)) {
+                        if x + y >= 1.0 {
+                            self.err_at(
+                                keyword,
+                                "beta_mean + beta_cov must be below 1 (the bound holds with \
+                                 probability 1 - beta_mean - beta_cov)",
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        match &c.big_m {
+            Some((key, _)) if !avoid => {
+                self.err_at(key, "big_m belongs to avoid statements: remove it here")
+            }
+            Some((_, BigMSpec::User(m))) | Some((_, BigMSpec::Tightest(m))) => {
+                if let Some(v) = literal_value(m) {
+                    if !(v > 0.0 && v.is_finite()) {
+                        self.err_at(m, format!("big_m = {v} must be positive and finite"));
+                    }
+                }
+            }
+            _ => {}
+        }
+        let _ = c.kind_span;
+    }
+
+    fn avoid(&mut self, a: &AvoidItem) {
+        self.clauses(&a.clauses, true);
+        self.check_refs(&a.q);
+        self.mentions_var(&a.q, "the avoid statement's q");
+        let names: Vec<Ident> = a
+            .bindings
+            .iter()
+            .flat_map(|b| crate::parse::pat_idents(&b.pat))
+            .collect();
+        for n in &names {
+            if self.all.map.contains_key(&n.to_string()) {
+                self.err_at(
+                    n,
+                    format!("the event variable `{n}` shadows the model variable `{n}`: rename it"),
+                );
+            }
+        }
+        if (a.obstacle.is_none() || a.step.is_none()) && names.len() != 2 {
+            self.err(
+                a.body_span,
+                "say which bound names are the obstacle and the step: bind exactly two names \
+                 (`for j in .., t in ..` or `for (j, t) in ..`) or give `obstacle = .., step = ..`",
+            );
+        }
+        let _ = &a.keyword;
+    }
+}
+
+fn base_of(e: &Expr) -> &Expr {
+    match e {
+        Expr::Index(ix) => base_of(&ix.expr),
+        _ => e,
+    }
+}
+
+/// The name most likely meant as a variable: the base of the first indexing, else the first
+/// plain name, skipping loop variables and the horizon.
+fn first_candidate(e: &Expr, loop_vars: &[String], horizon: Option<&Ident>) -> Option<Ident> {
+    fn index_base(e: &Expr) -> Option<Ident> {
+        if let Expr::Index(_) = e {
+            return single_ident(base_of(e));
+        }
+        children(e).into_iter().find_map(index_base)
+    }
+    fn plain(e: &Expr, skip: &dyn Fn(&Ident) -> bool) -> Option<Ident> {
+        if let Some(i) = single_ident(e) {
+            return (!skip(&i)).then_some(i);
+        }
+        children(e).into_iter().find_map(|c| plain(c, skip))
+    }
+    let skip = |i: &Ident| {
+        loop_vars.iter().any(|l| i == l) || horizon.is_some_and(|h| h == i) || i == "norm2"
+    };
+    index_base(e).or_else(|| plain(e, &skip))
+}
