@@ -526,6 +526,7 @@ impl Checker<'_> {
     }
 
     fn constraint(&mut self, c: &ConstraintItem) {
+        let _ = &c.keyword;
         self.check_refs(&c.lhs);
         self.check_refs(&c.rhs);
         self.mentions_var(&c.whole, "this constraint");
