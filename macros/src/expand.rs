@@ -26,12 +26,14 @@ struct Expander<'a> {
 fn result_struct(k: &TokenStream, items: &[Item]) -> (TokenStream, Vec<TokenStream>) {
     let mut fields = vec![quote!(model: #k::dsl::Model)];
     let mut inits = vec![quote!(model: __rc_model)];
+    // A duplicated name is reported by validation; one field per name avoids a second error.
+    let mut seen = std::collections::HashSet::new();
     visit_items(items, &mut |item| match item {
-        Item::Dynamics(_) => {
+        Item::Dynamics(_) if seen.insert("trajectory".to_string()) => {
             fields.push(quote!(trajectory: #k::dsl::Trajectory));
             inits.push(quote!(trajectory: __rc_traj));
         }
-        Item::Var(v) => {
+        Item::Var(v) if seen.insert(v.name.to_string()) => {
             let name = &v.name;
             let h = handle(name);
             if v.len.is_some() {
@@ -81,10 +83,10 @@ pub fn dummy(input: &ModelInput, errors: Vec<syn::Error>) -> TokenStream {
     quote! {{
         #errors
         #def
-        #[allow(unreachable_code)]
-        let __rc_result: ::core::result::Result<__RiskconeModel, #k::dsl::ModelError> =
-            ::core::unreachable!();
-        __rc_result
+        // Never run (the block does not compile); typed like the real result.
+        ::core::result::Result::<__RiskconeModel, #k::dsl::ModelError>::Err(
+            #k::dsl::ModelError::EmptyHorizon { name: ::std::string::String::new() },
+        )
     }}
 }
 

@@ -440,15 +440,16 @@ impl Checker<'_> {
             _ => this.err_at(
                 name,
                 format!(
-                    "`{name}` is not a {decl} of this model: declare it with `{decl} {name}[n]{}` \
+                    "`{name}` is not {decl} of this model: declare it with `{} {name}[n]{}` \
                      before the dynamics, or fix the name",
+                    &decl[decl.find(' ').map_or(0, |i| i + 1)..],
                     if want == SymKind::State { " = x0;" } else { ";" }
                 ),
             ),
         };
-        check(self, &d.next_state, SymKind::State, "state");
-        check(self, &d.state, SymKind::State, "state");
-        check(self, &d.input, SymKind::Input, "input");
+        check(self, &d.next_state, SymKind::State, "a state");
+        check(self, &d.state, SymKind::State, "a state");
+        check(self, &d.input, SymKind::Input, "an input");
         if d.next_state != d.state {
             self.err_at(
                 &d.state,

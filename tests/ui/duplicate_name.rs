@@ -1,0 +1,16 @@
+// One name declared twice.
+fn main() {
+    let a = nalgebra::dmatrix![1.0];
+    let b = nalgebra::dmatrix![1.0];
+    let x0 = nalgebra::dvector![0.0];
+    let _ = riskcone::model! {
+        horizon T = 2;
+        state x[1] = x0;
+        input u[1];
+        dynamics x[t+1] == a * x[t] + b * u[t];
+        var y;
+        binary y;
+        var x[3];
+        minimize 0;
+    };
+}
