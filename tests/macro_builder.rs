@@ -4,7 +4,7 @@
 
 use nalgebra::{dmatrix, dvector, DMatrix, DVector};
 use riskcone::dsl::risk::{
-    AvoidEvent, BigM, FaceDelta, JointAllocation, MomentBeta, Moments, MeanBound, PolytopeMode,
+    AvoidEvent, BigM, FaceDelta, JointAllocation, MeanBound, MomentBeta, Moments, PolytopeMode,
     RiskKind, UncertainPolytope,
 };
 use riskcone::dsl::uncertainty::EstimatedMode;
@@ -26,7 +26,11 @@ fn uncertain_box(cx: f64, cy: f64, h: f64) -> UncertainPolytope {
         let s: Vec<[f64; 3]> = (0..60)
             .map(|k| {
                 let w = ((k * 7) % 11) as f64 - 5.0;
-                [a + 0.002 * w, b - 0.001 * w, c + 0.02 * (((k * 3) % 5) as f64 - 2.0)]
+                [
+                    a + 0.002 * w,
+                    b - 0.001 * w,
+                    c + 0.02 * (((k * 3) % 5) as f64 - 2.0),
+                ]
             })
             .collect();
         FaceDelta::Estimated(EstimatedMode::from_arrays(&s).unwrap())
@@ -58,8 +62,12 @@ fn scene() -> Scene {
         hu_rhs: dvector![2.0, 2.0, 2.0, 2.0],
         vmax: 3.0,
         polytopes: vec![
-            (0..=STEPS).map(|t| uncertain_box(2.0 + 0.1 * t as f64, 0.8, 0.4)).collect(),
-            (0..=STEPS).map(|t| uncertain_box(3.5, -0.9 + 0.05 * t as f64, 0.3)).collect(),
+            (0..=STEPS)
+                .map(|t| uncertain_box(2.0 + 0.1 * t as f64, 0.8, 0.4))
+                .collect(),
+            (0..=STEPS)
+                .map(|t| uncertain_box(3.5, -0.9 + 0.05 * t as f64, 0.3))
+                .collect(),
         ],
     }
 }
@@ -138,7 +146,10 @@ fn macro_and_builder_make_the_same_cone_program() -> Result<(), Box<dyn std::err
 
     let from_macro = planner.model.compile()?;
     let from_builder = m.compile()?;
-    assert!(from_builder.num_binaries() > 0, "the avoidance made binaries");
+    assert!(
+        from_builder.num_binaries() > 0,
+        "the avoidance made binaries"
+    );
     assert_eq!(from_macro, from_builder);
     // The handles point at the same columns.
     assert_eq!(planner.s.index(), s.index());

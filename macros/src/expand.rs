@@ -74,7 +74,9 @@ fn krate(input: &ModelInput) -> TokenStream {
 pub fn dummy(input: &ModelInput, errors: Vec<syn::Error>) -> TokenStream {
     let k = krate(input);
     let mut it = errors.into_iter();
-    let mut all = it.next().unwrap_or_else(|| syn::Error::new(Span::call_site(), "model!"));
+    let mut all = it
+        .next()
+        .unwrap_or_else(|| syn::Error::new(Span::call_site(), "model!"));
     for e in it {
         all.combine(e);
     }

@@ -4,7 +4,7 @@
 use crate::ast::*;
 use proc_macro2::{Delimiter, Group, Punct, Spacing, TokenStream, TokenTree};
 use syn::parse::{Parse, ParseStream};
-use syn::{bracketed, braced, parenthesized, BinOp, Expr, Ident, LitStr, Pat, Token};
+use syn::{braced, bracketed, parenthesized, BinOp, Expr, Ident, LitStr, Pat, Token};
 
 /// The statement keywords, for the "unknown statement" message.
 pub const KEYWORDS: &str = "horizon, state, input, dynamics, var, binary, integer, constraint, \
@@ -567,8 +567,7 @@ fn parse_avoid(keyword: Ident, input: ParseStream) -> syn::Result<AvoidItem> {
     let body;
     let brace = braced!(body in input);
     let body_span = brace.span.join();
-    let mut f =
-        parse_fields(&body, body_span, &["obstacle", "step", "q", "polytope"])?.into_iter();
+    let mut f = parse_fields(&body, body_span, &["obstacle", "step", "q", "polytope"])?.into_iter();
     let (obstacle, step, q, polytope) = (
         f.next().flatten(),
         f.next().flatten(),
@@ -605,4 +604,3 @@ pub fn pat_idents(p: &Pat) -> Vec<Ident> {
         _ => Vec::new(),
     }
 }
-

@@ -78,7 +78,12 @@ pub fn var_ref<'a>(e: &'a Expr, syms: &Symbols) -> Option<syn::Result<VarRef<'a>
         },
         SymKind::State | SymKind::Input => match indices.len() {
             1 => Some(Ok(VarRef::Signal(kind, ident, indices[0], None))),
-            2 => Some(Ok(VarRef::Signal(kind, ident, indices[0], Some(indices[1])))),
+            2 => Some(Ok(VarRef::Signal(
+                kind,
+                ident,
+                indices[0],
+                Some(indices[1]),
+            ))),
             _ => arity_error(&format!(
                 "`{ident}` is indexed by the step and optionally a component: write \
                  `{ident}[t]`, `{ident}[t][i]` or `{ident}[t][a..b]`"
@@ -276,7 +281,9 @@ impl Checker<'_> {
         if RESERVED.contains(&s.as_str()) {
             self.err_at(
                 name,
-                format!("`{s}` is reserved in model! (a field of the result or a built-in): rename it"),
+                format!(
+                    "`{s}` is reserved in model! (a field of the result or a built-in): rename it"
+                ),
             );
             return;
         }
@@ -285,7 +292,10 @@ impl Checker<'_> {
                 name,
                 format!("the name `{s}` is declared twice: rename one of them (names are unique in a model)"),
             );
-            e.combine(syn::Error::new(first, format!("`{s}` is first declared here")));
+            e.combine(syn::Error::new(
+                first,
+                format!("`{s}` is first declared here"),
+            ));
             self.errors.push(e);
             return;
         }
@@ -305,7 +315,10 @@ impl Checker<'_> {
         match item {
             Item::Horizon { name, .. } => {
                 if depth > 0 {
-                    self.err_at(name, "declare the horizon at the top of model!, not inside `for`");
+                    self.err_at(
+                        name,
+                        "declare the horizon at the top of model!, not inside `for`",
+                    );
                 }
                 if self.horizon.is_some() {
                     self.err_at(name, "a model has one horizon: remove this one");
@@ -332,7 +345,10 @@ impl Checker<'_> {
                 if kind == SymKind::State && s.init.is_none() {
                     self.err_at(
                         &s.name,
-                        format!("the state needs its initial value: write `state {}[n] = x0;`", s.name),
+                        format!(
+                            "the state needs its initial value: write `state {}[n] = x0;`",
+                            s.name
+                        ),
                     );
                 }
                 if self.dynamics.is_some() {
@@ -377,8 +393,10 @@ impl Checker<'_> {
             Item::Avoid(a) => self.avoid(a),
             Item::Objective(o) => {
                 if let Some(first) = self.objective {
-                    let mut e =
-                        syn::Error::new_spanned(&o.keyword, "a model has one objective: remove one");
+                    let mut e = syn::Error::new_spanned(
+                        &o.keyword,
+                        "a model has one objective: remove one",
+                    );
                     e.combine(syn::Error::new(first, "the first objective is here"));
                     self.errors.push(e);
                 }
@@ -420,10 +438,16 @@ impl Checker<'_> {
 
     fn dynamics_item(&mut self, d: &DynamicsItem, depth: usize) {
         if depth > 0 {
-            self.err_at(&d.keyword, "state the dynamics outside `for` (they cover every step)");
+            self.err_at(
+                &d.keyword,
+                "state the dynamics outside `for` (they cover every step)",
+            );
         }
         if self.dynamics.is_some() {
-            self.err_at(&d.keyword, "a model has one `dynamics` statement: remove this one");
+            self.err_at(
+                &d.keyword,
+                "a model has one `dynamics` statement: remove this one",
+            );
             return;
         }
         if self.horizon.is_none() {
@@ -432,28 +456,34 @@ impl Checker<'_> {
                 "dynamics need a horizon: add `horizon T = <steps>;` before them",
             );
         }
-        let check = |this: &mut Self, name: &Ident, want: SymKind, decl: &str| match this
-            .signals
-            .get(&name.to_string())
-        {
-            Some((k, _)) if *k == want => {}
-            _ => this.err_at(
-                name,
-                format!(
+        let check =
+            |this: &mut Self, name: &Ident, want: SymKind, decl: &str| match this
+                .signals
+                .get(&name.to_string())
+            {
+                Some((k, _)) if *k == want => {}
+                _ => {
+                    this.err_at(
+                        name,
+                        format!(
                     "`{name}` is not {decl} of this model: declare it with `{} {name}[n]{}` \
                      before the dynamics, or fix the name",
                     &decl[decl.find(' ').map_or(0, |i| i + 1)..],
                     if want == SymKind::State { " = x0;" } else { ";" }
                 ),
-            ),
-        };
+                    )
+                }
+            };
         check(self, &d.next_state, SymKind::State, "a state");
         check(self, &d.state, SymKind::State, "a state");
         check(self, &d.input, SymKind::Input, "an input");
         if d.next_state != d.state {
             self.err_at(
                 &d.state,
-                format!("the same state on both sides: `{0}[t+1] == A * {0}[t] + ..`", d.next_state),
+                format!(
+                    "the same state on both sides: `{0}[t+1] == A * {0}[t] + ..`",
+                    d.next_state
+                ),
             );
         }
         self.dynamics = Some(d.keyword.span());
@@ -468,9 +498,9 @@ impl Checker<'_> {
         let mut errs = Vec::new();
         for_each_ref(e, self.all, &mut |node, r| {
             let name = match &r {
-                Ok(VarRef::Scalar(i)) | Ok(VarRef::Vector(i, _)) | Ok(VarRef::Signal(_, i, _, _)) => {
-                    (*i).clone()
-                }
+                Ok(VarRef::Scalar(i))
+                | Ok(VarRef::Vector(i, _))
+                | Ok(VarRef::Signal(_, i, _, _)) => (*i).clone(),
                 Err(_) => match single_ident(base_of(node)) {
                     Some(i) => i,
                     None => return,
@@ -486,7 +516,9 @@ impl Checker<'_> {
                         "`{name}` is used before the `dynamics` statement that creates it: move \
                          this statement after `dynamics`"
                     ),
-                    _ => format!("`{name}` is used before its declaration: move the declaration up"),
+                    _ => {
+                        format!("`{name}` is used before its declaration: move the declaration up")
+                    }
                 };
                 errs.push(syn::Error::new_spanned(&name, msg));
             }
