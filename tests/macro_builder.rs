@@ -118,14 +118,14 @@ fn macro_and_builder_make_the_same_cone_program() -> Result<(), Box<dyn std::err
     }
     m.add(norm2(traj.u(0)).leq(s))?;
     let mut events = Vec::new();
-    for j in 0..2 {
-        for t in 1..=STEPS {
+    for (j, per_step) in polytopes.iter().enumerate() {
+        for (t, polytope) in per_step.iter().enumerate().skip(1) {
             let x = traj.x(t);
             events.push(AvoidEvent {
                 obstacle: j,
                 step: t,
                 q: VecExpr::from(vec![x[0].clone(), x[1].clone(), 1.0.into()]),
-                polytope: polytopes[j][t].clone(),
+                polytope: polytope.clone(),
             });
         }
     }

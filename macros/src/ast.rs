@@ -13,6 +13,8 @@ pub struct ModelInput {
 }
 
 /// One statement of the block.
+// Built once per macro call; boxing the variants would only add noise.
+#[allow(clippy::large_enum_variant)]
 pub enum Item {
     /// `horizon T = expr;`
     Horizon { name: Ident, value: Expr },
@@ -130,6 +132,7 @@ pub enum RiskKind {
 }
 
 /// Trusted or robust moments.
+#[allow(clippy::large_enum_variant)]
 pub enum MomentsSpec {
     /// No `robust(..)` clause.
     Trusted,

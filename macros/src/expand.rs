@@ -123,13 +123,13 @@ pub fn expand(input: &ModelInput, syms: &Symbols) -> TokenStream {
 }
 
 /// A bound: `inf`, `-inf`, or a number.
-fn bound(k: &TokenStream, e: &Expr) -> TokenStream {
+fn bound(e: &Expr) -> TokenStream {
     match e {
         Expr::Path(_) if crate::parse::single_ident(e).is_some_and(|i| i == "inf") => {
             quote!(::core::primitive::f64::INFINITY)
         }
         Expr::Unary(u) if matches!(u.op, UnOp::Neg(_)) => {
-            let inner = bound(k, &u.expr);
+            let inner = bound(&u.expr);
             quote!(-#inner)
         }
         _ => float_lit(e).unwrap_or_else(|| quote!((#e))),
@@ -265,14 +265,10 @@ impl Expander<'_> {
     }
 
     fn var(&self, v: &VarDecl) -> TokenStream {
-        let k = &self.k;
         let name = v.name.to_string();
         let h = handle(&v.name);
         let span = v.keyword.span();
-        let bounds = v
-            .bounds
-            .as_ref()
-            .map(|(lo, hi)| (bound(k, lo), bound(k, hi)));
+        let bounds = v.bounds.as_ref().map(|(lo, hi)| (bound(lo), bound(hi)));
         let call = match (&v.len, v.kind, bounds) {
             (None, VarKind::Continuous, None) => quote!(add_var(#name)),
             (None, VarKind::Continuous, Some((lo, hi))) => quote!(add_bounded(#name, #lo, #hi)),
@@ -575,7 +571,7 @@ impl Expander<'_> {
             }
             Expr::Closure(c) => {
                 let mut c = c.clone();
-                c.body = Box::new(Expr::Verbatim(self.expr(&c.body)));
+                *c.body = Expr::Verbatim(self.expr(&c.body));
                 c.to_token_stream()
             }
             Expr::Reference(r) => {
