@@ -157,3 +157,51 @@ fn macro_and_builder_make_the_same_cone_program() -> Result<(), Box<dyn std::err
     assert_eq!(planner.trajectory.u(2)[1].index(), traj.u(2)[1].index());
     Ok(())
 }
+
+#[test]
+fn risk_avoid_each_and_integer_statements_match_the_builder(
+) -> Result<(), Box<dyn std::error::Error>> {
+    use riskcone::dsl::risk::{Delta, RiskSpec};
+    use riskcone::dsl::uncertainty::Gaussian;
+    let g = Gaussian::new(
+        dvector![1.0, 0.0, -5.0],
+        dmatrix![0.01, 0.0, 0.0; 0.0, 0.01, 0.0; 0.0, 0.0, 0.04],
+    )?;
+    let obstacles = [uncertain_box(1.0, 1.0, 0.5)];
+    let planner = riskcone::model! {
+        var p[2] in [-10, 10];
+        binary z[2];
+        integer k in [0, 3];
+        risk "stay left" with cvar(eps = 0.1) { q = [p[0], p[1], 1], delta = Delta::Gaussian(g.clone()) };
+        avoid each "box" with chance(eps = 0.05), big_m = tightest(50)
+            for (j, t) in [(0usize, 1usize)] { q = [p[0], p[1], 1], polytope = obstacles[j] };
+        constraint z[0] + z[1] <= k;
+        presolve = false;
+        maximize p[0] + p[1] - z[0] - 2 * k;
+    }?;
+
+    let mut m = Model::new();
+    let p = m.add_vector_bounded("p", &dvector![-10.0, -10.0], &dvector![10.0, 10.0])?;
+    let z = m.add_binary_vector("z", 2)?;
+    let k = m.add_integer("k", 0.0, 3.0)?;
+    let q = VecExpr::from(vec![p[0].into(), p[1].into(), 1.0.into()]);
+    m.add_risk(
+        "stay left",
+        q.clone(),
+        Delta::Gaussian(g.clone()),
+        RiskSpec::cvar(0.1),
+    )?;
+    let event = AvoidEvent {
+        obstacle: 0,
+        step: 1,
+        q,
+        polytope: obstacles[0].clone(),
+    };
+    m.avoid("box", event, RiskSpec::chance(0.05), BigM::Tightest(50.0))?;
+    m.add((z[0] + z[1]).leq(k))?;
+    m.set_compile_options(riskcone::dsl::CompileOptions { presolve: false });
+    m.maximize(p[0] + p[1] - z[0] - 2.0 * k);
+    assert_eq!(planner.model.compile()?, m.compile()?);
+    assert_eq!(planner.k.index(), k.index());
+    Ok(())
+}
