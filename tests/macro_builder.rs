@@ -176,6 +176,9 @@ fn risk_avoid_each_and_integer_statements_match_the_builder(
         avoid each "box" with chance(eps = 0.05), big_m = tightest(50)
             for (j, t) in [(0usize, 1usize)] { q = [p[0], p[1], 1], polytope = obstacles[j] };
         constraint z[0] + z[1] <= k;
+        for i in 0..2 {
+            constraint format!("z bound {i}"): z[i] <= 1;
+        }
         presolve = false;
         maximize p[0] + p[1] - z[0] - 2 * k;
     }?;
@@ -199,9 +202,32 @@ fn risk_avoid_each_and_integer_statements_match_the_builder(
     };
     m.avoid("box", event, RiskSpec::chance(0.05), BigM::Tightest(50.0))?;
     m.add((z[0] + z[1]).leq(k))?;
+    for i in 0..2 {
+        m.add_named(&format!("z bound {i}"), z[i].leq(1.0))?;
+    }
     m.set_compile_options(riskcone::dsl::CompileOptions { presolve: false });
     m.maximize(p[0] + p[1] - z[0] - 2.0 * k);
     assert_eq!(planner.model.compile()?, m.compile()?);
     assert_eq!(planner.k.index(), k.index());
+    Ok(())
+}
+
+#[test]
+fn time_varying_dynamics_match_the_builder() -> Result<(), Box<dyn std::error::Error>> {
+    let a_t: Vec<DMatrix<f64>> = (0..3).map(|t| dmatrix![1.0 + 0.1 * t as f64]).collect();
+    let b = dmatrix![0.5];
+    let x0 = dvector![1.0];
+    let planner = riskcone::model! {
+        horizon T = 3;
+        state x[1] = x0;
+        input u[1];
+        dynamics x[t+1] == a_t[t] * x[t] + b * u[t];
+        minimize x[T][0]^2 + u[0][0]^2;
+    }?;
+    let mut m = Model::new();
+    let dynamics = Dynamics::ltv(a_t.clone(), vec![b.clone(); 3])?;
+    let traj = m.add_dynamics("x", "u", &dynamics, &x0, 3)?;
+    m.minimize(traj.x(3)[0].square() + AffExpr::from(traj.u(0)[0]).square());
+    assert_eq!(planner.model.compile()?, m.compile()?);
     Ok(())
 }

@@ -112,7 +112,7 @@ pub fn expand(input: &ModelInput, syms: &Symbols) -> TokenStream {
     let (def, inits) = result_struct(&k, &input.items);
     quote! {{
         #def
-        #[allow(non_snake_case, unused_parens, unused_mut, clippy::all)]
+        #[allow(non_snake_case, unused_parens, unused_mut, unused_variables, clippy::all)]
         let __rc_result = (|| -> ::core::result::Result<__RiskconeModel, #k::dsl::ModelError> {
             let mut __rc_model = #k::dsl::Model::new();
             #(#body)*
