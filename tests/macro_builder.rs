@@ -219,9 +219,9 @@ fn time_varying_dynamics_match_the_builder() -> Result<(), Box<dyn std::error::E
     let x0 = dvector![1.0];
     let planner = riskcone::model! {
         horizon T = 3;
-        state x[1] = x0;
+        state x[1];
         input u[1];
-        dynamics x[t+1] == a_t[t] * x[t] + b * u[t];
+        dynamics x[t+1] == a_t[t] * x[t] + b * u[t], x[0] == x0;
         minimize x[T][0]^2 + u[0][0]^2;
     }?;
     let mut m = Model::new();

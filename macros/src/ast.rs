@@ -68,6 +68,8 @@ pub struct DynamicsItem {
     pub b: Expr,
     /// `u` of `u[t]`.
     pub input: Ident,
+    /// `x0` of a trailing `, x[0] == x0` (instead of `state x[n] = x0;`).
+    pub init: Option<Expr>,
 }
 
 /// Scalar or vector variable kinds.

@@ -53,6 +53,11 @@ fn result_struct(k: &TokenStream, items: &[Item]) -> (TokenStream, Vec<TokenStre
     (def, inits)
 }
 
+/// Every item, depth first (for the checks that look at the whole block).
+pub fn visit_all<'a>(items: &'a [Item], f: &mut dyn FnMut(&'a Item)) {
+    visit_items(items, f)
+}
+
 fn visit_items<'a>(items: &'a [Item], f: &mut dyn FnMut(&'a Item)) {
     for item in items {
         f(item);
@@ -254,6 +259,7 @@ impl Expander<'_> {
         let x0 = state
             .init
             .as_ref()
+            .or(d.init.as_ref())
             .map(|e| e.to_token_stream())
             .unwrap_or_default();
         quote_spanned! {d.keyword.span()=>

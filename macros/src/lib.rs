@@ -121,9 +121,10 @@
 //! ```text
 //! model      := ["crate" "=" path ";"] statement*
 //! statement  := "horizon" IDENT "=" expr ";"                    // let T: usize = expr
-//!             | "state" IDENT ["[" expr "]"] "=" expr ";"       // x_0 from scope
+//!             | "state" IDENT ["[" expr "]"] ["=" expr] ";"     // x_0 from scope
 //!             | "input" IDENT ["[" expr "]"] ";"
-//!             | "dynamics" x "[" t "+" "1" "]" "==" A "*" x "[" t "]" "+" B "*" u "[" t "]" ";"
+//!             | "dynamics" x "[" t "+" "1" "]" "==" A "*" x "[" t "]" "+" B "*" u "[" t "]"
+//!                   ["," x "[" "0" "]" "==" expr] ";"               // x_0 here or in `state`
 //!             | ("var" | "integer") IDENT ["[" expr "]"] ["in" "[" bound "," bound "]"] ";"
 //!             | "binary" IDENT ["[" expr "]"] ";"
 //!             | "constraint" [label ":"] mexpr ("<=" | ">=" | "==") mexpr ";"

@@ -253,7 +253,27 @@ fn parse_dynamics(keyword: Ident, input: ParseStream) -> syn::Result<DynamicsIte
     };
     let (a, state) = product(&sum.left)?;
     let (b, input_name) = product(&sum.right)?;
+    let init = if input.peek(Token![,]) {
+        input.parse::<Token![,]>()?;
+        let init: Expr = input.parse()?;
+        let shape = "the initial state reads `x[0] == x0` (x0 a Rust vector)";
+        match &init {
+            Expr::Binary(b) if matches!(b.op, BinOp::Eq(_)) => match &*b.left {
+                Expr::Index(ix)
+                    if single_ident(&ix.expr).is_some_and(|i| i == next_state)
+                        && quote::quote!(#ix).to_string().ends_with("[0]") =>
+                {
+                    Some((*b.right).clone())
+                }
+                other => return Err(syn::Error::new_spanned(other, shape)),
+            },
+            other => return Err(syn::Error::new_spanned(other, shape)),
+        }
+    } else {
+        None
+    };
     Ok(DynamicsItem {
+        init,
         keyword,
         equation: equation.clone(),
         next_state,

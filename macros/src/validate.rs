@@ -193,6 +193,8 @@ struct Checker<'s> {
     dynamics: Option<Span>,
     objective: Option<Span>,
     loop_vars: Vec<String>,
+    init_in_dynamics: bool,
+    state_init_given: bool,
 }
 
 const RESERVED: &[&str] = &["model", "trajectory", "norm2", "sum_squares", "inf"];
@@ -237,7 +239,14 @@ pub fn validate(input: &ModelInput, complete: bool) -> (Symbols, Vec<syn::Error>
         dynamics: None,
         objective: None,
         loop_vars: Vec::new(),
+        init_in_dynamics: false,
+        state_init_given: false,
     };
+    crate::expand::visit_all(&input.items, &mut |item| {
+        if let Item::Dynamics(d) = item {
+            c.init_in_dynamics |= d.init.is_some();
+        }
+    });
     c.items(&input.items, 0);
     for (name, (kind, _)) in &c.signals {
         if c.dynamics.is_none() {
@@ -342,11 +351,13 @@ impl Checker<'_> {
                         format!("a model has one {}: remove this one", s.keyword),
                     );
                 }
-                if kind == SymKind::State && s.init.is_none() {
+                // The initial value may also come with the dynamics (`, x[0] == x0`).
+                if kind == SymKind::State && s.init.is_none() && !self.init_in_dynamics {
                     self.err_at(
                         &s.name,
                         format!(
-                            "the state needs its initial value: write `state {}[n] = x0;`",
+                            "the state needs its initial value: write `state {0}[n] = x0;` or \
+                             end the dynamics with `, {0}[0] == x0`",
                             s.name
                         ),
                     );
@@ -354,6 +365,7 @@ impl Checker<'_> {
                 if self.dynamics.is_some() {
                     self.err_at(&s.name, "declare states and inputs before `dynamics`");
                 }
+                self.state_init_given |= s.init.is_some();
                 self.declare(&s.name, None);
                 self.signals.insert(s.name.to_string(), (kind, false));
             }
@@ -485,6 +497,20 @@ impl Checker<'_> {
                     d.next_state
                 ),
             );
+        }
+        if let Some(init) = &d.init {
+            if self.signals.contains_key(&d.state.to_string()) {
+                let given_twice = self
+                    .declared
+                    .get(&d.state.to_string())
+                    .is_some_and(|_| self.state_init_given);
+                if given_twice {
+                    self.err_at(
+                        init,
+                        "the initial state is given twice (in `state .. = x0` and here): keep one",
+                    );
+                }
+            }
         }
         self.dynamics = Some(d.keyword.span());
         for (name, (kind, _)) in self.signals.clone() {
