@@ -152,7 +152,9 @@
 //!   `q_of(x[t])`) is ordinary Rust from the scope. `e^2` is the square of a scalar
 //!   (`AffExpr::square`), `sum_squares(v)` of a vector, `norm2(v)` the Euclidean norm (only in
 //!   `norm2(v) <= t` or `t >= norm2(v)`), `[e1, e2, 1]` a vector of expressions, `e / c`
-//!   division by a constant. Integer literals are read as floats (`2 * x`).
+//!   division by a constant. Integer literals are read as floats (`2 * x`). Sums are Rust
+//!   iterators with closures, whose bodies are translated too:
+//!   `(0..T).map(|t| u[t][0]^2).sum::<QuadExpr>()`.
 //! - `dynamics` with `A[t]` or `B[t]` (mentioning the step) is time-varying
 //!   (`Dynamics::ltv` over `0..T`), otherwise `Dynamics::lti`. A declared dimension
 //!   (`state x[4]`) is checked against the matrices when the model is built.
