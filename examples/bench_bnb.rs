@@ -4,7 +4,7 @@
 //! planners of the paper on scene 1 (when `RISKCONE_SCENE1` or the default path has the data)
 //! and synthetic planning MISOCPs of exactly 32 and 128 binaries.
 //!
-//! `cargo run --release --example bench_bnb [-- --repeat 7]`
+//! `cargo run --release --example bench_bnb [-- --repeat 7] [--only 'J=4']`
 //!
 //! A synthetic instance: a planar double integrator (the paper's dynamics and limits), 8 steps,
 //! and J = 1 or 4 uncertain boxes near the straight path, each face with a Gaussian
@@ -109,6 +109,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok())
         .unwrap_or(7usize);
+    // `--only TEXT`: run the instances whose name contains TEXT.
+    let only = args
+        .iter()
+        .position(|a| a == "--only")
+        .and_then(|i| args.get(i + 1))
+        .cloned();
     let gap = 1e-6;
     let options = SolveOptions {
         rel_gap: gap,
@@ -130,6 +136,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     instances.push(("synthetic J=1".into(), instance(1, 1)?));
     instances.push(("synthetic J=4".into(), instance(4, 1)?));
     for (name, program) in instances {
+        if only.as_ref().is_some_and(|o| !name.contains(o.as_str())) {
+            continue;
+        }
         let mut times = Vec::new();
         let mut last = None;
         for _ in 0..repeat {
