@@ -110,21 +110,23 @@ impl Display for ConeProgram {
                 if first {
                     line.push('0');
                 }
-                let rel = match cone {
-                    Cone::Zero(_) => "==",
-                    Cone::Nonnegative(_) => "<=",
-                    Cone::SecondOrder(_) => "s_i = b_i - (A x)_i, A x:",
-                };
                 match cone {
                     Cone::SecondOrder(_) => {
                         writeln!(f, "  r{r:<5} s_{} = {} - ({line})", r - start, self.b[r])?
                     }
-                    _ => writeln!(
-                        f,
-                        "  r{r:<5} {line} {rel} {}    [{}]",
-                        self.b[r],
-                        origin(self, &self.rows[r])
-                    )?,
+                    Cone::Zero(_) | Cone::Nonnegative(_) => {
+                        let rel = if matches!(cone, Cone::Zero(_)) {
+                            "=="
+                        } else {
+                            "<="
+                        };
+                        writeln!(
+                            f,
+                            "  r{r:<5} {line} {rel} {}    [{}]",
+                            self.b[r],
+                            origin(self, &self.rows[r])
+                        )?
+                    }
                 }
             }
             start += d;
