@@ -12,9 +12,15 @@ pub struct SceneArgs {
     /// Seed of the generator (the same seed gives the same scene).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Number of other vehicles (2 or 3).
+    /// Number of other vehicles (2 to 6).
     #[arg(long, default_value_t = 3)]
     pub vehicles: usize,
+    /// Horizon in steps of 0.5 s (4 to 30).
+    #[arg(long, default_value_t = 8)]
+    pub horizon: usize,
+    /// At most this many modes per vehicle (1 to 3).
+    #[arg(long, default_value_t = 3)]
+    pub max_modes: usize,
     /// Predicted samples per vehicle.
     #[arg(long, default_value_t = 600)]
     pub samples: usize,
@@ -29,6 +35,8 @@ pub fn run(args: &SceneArgs) -> Result<(), Box<dyn std::error::Error>> {
         args.seed,
         &SyntheticOptions {
             vehicles: args.vehicles,
+            horizon: args.horizon,
+            max_modes: args.max_modes,
             samples_per_vehicle: args.samples,
             ..SyntheticOptions::default()
         },

@@ -3,14 +3,22 @@
 //! In the ego frame the ego starts at the origin at rest, heading +x towards an intersection
 //! whose centre is about 20 m ahead. Lanes are 6 m either side of the ego's: oncoming traffic
 //! drives along `y = 6`, the lane to the ego's right along `y = -6`, crossing traffic from the
-//! right along `x = 22`. The other vehicles (2 or 3) are:
+//! right along `x = 22`. The other vehicles (2 to 6) are:
 //! - obstacle 0, oncoming from `x ~ 38`: straight past the ego 6 m to its left, a left turn that
 //!   cuts across the ego's lane near `x = 20` at the end of the horizon, and (sometimes) a right
 //!   turn away;
 //! - obstacle 1, crossing from the right from `y ~ -22`: straight across the ego's lane near
 //!   `x = 22`, a right turn into the ego's lane ahead of it, and/or a left turn across it;
 //! - obstacle 2 (with 3 vehicles), in the lane to the ego's right, overtaking: straight, or a
-//!   right turn away.
+//!   right turn away;
+//! - obstacle 3, a second oncoming car 14 m behind obstacle 0 (straight or left turn);
+//! - obstacle 4, crossing from the left down `x = 17` (straight, right turn away, left turn
+//!   into the ego's direction);
+//! - obstacle 5, a second car crossing from the right 14 m behind obstacle 1 (straight or
+//!   right turn).
+//!
+//! The horizon (default 8 steps of 0.5 s, as scene 1) and the number of modes kept per vehicle
+//! are options, for scaling studies.
 //!
 //! A planner that goes forward as far as it can meets the turning and crossing modes near the
 //! intersection at the last steps: the unobstructed optimum (18.5 m in 4 s) collides with 40 to
@@ -34,8 +42,14 @@ use super::{CoupledLimits, Dynamics, Ego, Mode, Obstacle, Risk, Scene, SceneErro
 /// Settings of [`generate`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SyntheticOptions {
-    /// Number of other vehicles, 2 or 3 (default 3).
+    /// Number of other vehicles, 2 to 6 (default 3). Vehicles 3 to 5 are a second oncoming
+    /// car, a car crossing from the left and a second car crossing from the right.
     pub vehicles: usize,
+    /// Planning horizon in steps of 0.5 s, 4 to 30 (default 8, as scene 1).
+    pub horizon: usize,
+    /// At most this many modes per vehicle, 1 to 3 (default 3): the first `max_modes` of each
+    /// vehicle's manoeuvres are kept (straight first).
+    pub max_modes: usize,
     /// Predicted samples per vehicle, split among its modes, 30 to 100 000 (default 600).
     pub samples_per_vehicle: usize,
     /// World position of the ego's start (default the origin).
@@ -49,6 +63,8 @@ impl Default for SyntheticOptions {
     fn default() -> Self {
         Self {
             vehicles: 3,
+            horizon: 8,
+            max_modes: 3,
             samples_per_vehicle: 600,
             world_origin: [0.0, 0.0],
             world_yaw: 0.0,
@@ -191,6 +207,66 @@ fn vehicles(rng: &mut StdRng, count: usize) -> Vec<Vehicle> {
     out
 }
 
+/// Vehicles 3 to `count - 1`, from their own stream so that adding them leaves the draws of
+/// the first three (and so every scene of up to three vehicles) unchanged.
+fn extra_vehicles(rng: &mut StdRng, count: usize) -> Vec<Vehicle> {
+    let mut out = Vec::new();
+    if count > 3 {
+        // A second oncoming car, 14 m behind the first: straight or a left turn.
+        let shift = rng.random_range(-1.5..1.5);
+        out.push(Vehicle {
+            start: Vector2::new(52.0 + shift, 8.0),
+            heading: PI,
+            speed: 5.5 * rng.random_range(0.92..1.08),
+            modes: vec![
+                Manoeuvre::Straight,
+                Manoeuvre::Left {
+                    turn_at: 26.0,
+                    radius: 6.0,
+                },
+            ],
+        });
+    }
+    if count > 4 {
+        // Crossing from the left, down x = 17: straight, a right turn away from the ego
+        // (towards -x) or a left turn into the ego's direction of travel.
+        let shift = rng.random_range(-1.5..1.5);
+        out.push(Vehicle {
+            start: Vector2::new(17.0, 26.0 + shift),
+            heading: -FRAC_PI_2,
+            speed: 5.0 * rng.random_range(0.92..1.08),
+            modes: vec![
+                Manoeuvre::Straight,
+                Manoeuvre::Right {
+                    turn_at: 14.0 + shift,
+                    radius: 4.0,
+                },
+                Manoeuvre::Left {
+                    turn_at: 20.0 + shift,
+                    radius: 6.0,
+                },
+            ],
+        });
+    }
+    if count > 5 {
+        // A second car crossing from the right, 14 m behind the first: straight or a right turn.
+        let shift = rng.random_range(-1.5..1.5);
+        out.push(Vehicle {
+            start: Vector2::new(22.0, -36.0 - shift),
+            heading: FRAC_PI_2,
+            speed: 6.0 * rng.random_range(0.92..1.08),
+            modes: vec![
+                Manoeuvre::Straight,
+                Manoeuvre::Right {
+                    turn_at: 32.0 + shift,
+                    radius: 4.0,
+                },
+            ],
+        });
+    }
+    out
+}
+
 /// One sampled trajectory of `v` in manoeuvre `m`, steps `1..=horizon`, in the ego frame.
 fn sample_trajectory(
     rng: &mut StdRng,
@@ -245,16 +321,27 @@ fn split(rng: &mut StdRng, modes: usize, n: usize) -> Vec<usize> {
 }
 
 /// A synthetic intersection scene (see the module docs), deterministic per `seed`. Dynamics,
-/// limits, risk settings, vehicle sizes and objective are those of scene 1; horizon 8, dt 0.5.
+/// limits, risk settings, vehicle sizes and objective are those of scene 1; dt 0.5, horizon
+/// `options.horizon` (8 by default, as scene 1).
 ///
-/// Errors: `vehicles` not 2 or 3, `samples_per_vehicle` outside 30..=100 000, a non-finite
-/// world origin or yaw.
+/// Errors: `vehicles` outside 2..=6, `horizon` outside 4..=30, `max_modes` outside 1..=3,
+/// `samples_per_vehicle` outside 30..=100 000, a non-finite world origin or yaw.
 pub fn generate(seed: u64, options: &SyntheticOptions) -> Result<Scene, SceneError> {
-    if !(2..=3).contains(&options.vehicles) {
-        return Err(SceneError::Invalid {
-            field: "SyntheticOptions::vehicles".to_string(),
-            reason: format!("must be 2 or 3, got {}", options.vehicles),
-        });
+    for (field, value, range) in [
+        ("vehicles", options.vehicles, 2..=6),
+        ("horizon", options.horizon, 4..=30),
+        ("max_modes", options.max_modes, 1..=3),
+    ] {
+        if !range.contains(&value) {
+            return Err(SceneError::Invalid {
+                field: format!("SyntheticOptions::{field}"),
+                reason: format!(
+                    "must be in {}..={}, got {value}",
+                    range.start(),
+                    range.end()
+                ),
+            });
+        }
     }
     if !(30..=100_000).contains(&options.samples_per_vehicle) {
         return Err(SceneError::Invalid {
@@ -277,7 +364,7 @@ pub fn generate(seed: u64, options: &SyntheticOptions) -> Result<Scene, SceneErr
             });
         }
     }
-    let (horizon, dt) = (8usize, 0.5);
+    let (horizon, dt) = (options.horizon, 0.5);
     let mut rng = StdRng::seed_from_u64(seed);
     let frame = Frame::from_yaw(
         options.world_yaw,
@@ -289,7 +376,13 @@ pub fn generate(seed: u64, options: &SyntheticOptions) -> Result<Scene, SceneErr
     };
     let n = options.samples_per_vehicle;
     let mut obstacles = Vec::new();
-    for v in vehicles(&mut rng, options.vehicles) {
+    let mut all = vehicles(&mut rng, options.vehicles);
+    all.extend(extra_vehicles(
+        &mut StdRng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15),
+        options.vehicles,
+    ));
+    for mut v in all {
+        v.modes.truncate(options.max_modes);
         let counts = split(&mut rng, v.modes.len(), n);
         let mut modes = Vec::new();
         for (&m, &count) in v.modes.iter().zip(&counts) {
@@ -458,14 +551,45 @@ mod tests {
         )
         .unwrap();
         assert_eq!(two.obstacles.len(), 2);
-        assert!(generate(
-            0,
+        let six = generate(
+            3,
             &SyntheticOptions {
-                vehicles: 4,
+                vehicles: 6,
+                horizon: 20,
+                max_modes: 1,
                 ..opts
-            }
+            },
         )
-        .is_err());
+        .unwrap();
+        assert_eq!(six.obstacles.len(), 6);
+        assert_eq!(six.horizon, 20);
+        assert!(six.obstacles.iter().all(|o| o.modes.len() == 1
+            && o.ground_truth.len() == 20
+            && o.modes[0].x.iter().all(|x| x.len() == 20)));
+        // The extra vehicles come after the first three, so those are unchanged.
+        let three = generate(3, &opts).unwrap();
+        let six_all = generate(
+            3,
+            &SyntheticOptions {
+                vehicles: 6,
+                ..opts
+            },
+        )
+        .unwrap();
+        assert_eq!(three.obstacles[..], six_all.obstacles[..3]);
+        for bad in [
+            SyntheticOptions {
+                vehicles: 7,
+                ..opts
+            },
+            SyntheticOptions { horizon: 3, ..opts },
+            SyntheticOptions {
+                max_modes: 0,
+                ..opts
+            },
+        ] {
+            assert!(generate(0, &bad).is_err(), "{bad:?}");
+        }
         assert!(generate(
             0,
             &SyntheticOptions {
