@@ -126,6 +126,7 @@ impl Solver for Clarabel {
             iterations: u64::from(solver.solution.iterations),
             nodes: 1,
             reduced_accuracy: reduced,
+            trace: Vec::new(),
         };
         Ok(match status {
             Status::Optimal => {

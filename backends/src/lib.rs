@@ -18,5 +18,5 @@ pub use bounds::LpBounds;
 pub use clarabel_backend::Clarabel;
 pub use enumerate::Enumerate;
 pub use error::SolverError;
-pub use solution::{Solution, SolveStats, Status};
+pub use solution::{Progress, Solution, SolveStats, Status};
 pub use solver::{Capabilities, SolveOptions, Solver};

@@ -52,6 +52,39 @@ pub struct SolveStats {
     pub nodes: u64,
     /// The conic solver stopped at reduced accuracy somewhere.
     pub reduced_accuracy: bool,
+    /// Anytime behaviour of branch and bound: incumbent and bound over time, one point per
+    /// new incumbent and at most one per 20 ms otherwise, and one at the end (empty for a
+    /// continuous solve).
+    #[serde(default)]
+    pub trace: Vec<Progress>,
+}
+
+/// One point of [`SolveStats::trace`], in the user's objective sense.
+///
+/// ```
+/// use riskcone_backends::{BranchAndBound, Solver, SolveOptions};
+/// use riskcone_dsl::Model;
+/// let mut m = Model::new();
+/// let k = m.add_integer("k", 0.0, 9.0).unwrap();
+/// m.add((2.0 * k).leq(7.0)).unwrap();
+/// m.maximize(1.0 * k);
+/// let sol = BranchAndBound::new().solve(&m.compile().unwrap(), &SolveOptions::default()).unwrap();
+/// let last = sol.stats.trace.last().unwrap();
+/// assert_eq!(last.incumbent, sol.objective);
+/// assert!(sol.stats.trace.windows(2).all(|w| w[0].time_s <= w[1].time_s));
+/// ```
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    /// Seconds since the solve started.
+    pub time_s: f64,
+    /// Nodes solved so far.
+    pub nodes: u64,
+    /// The best objective found so far.
+    pub incumbent: Option<f64>,
+    /// The best proven bound so far.
+    pub bound: Option<f64>,
+    /// The relative gap ([`crate::bnb::mip_gap`]) when both are known.
+    pub gap: Option<f64>,
 }
 
 /// The result of a solve.

@@ -11,11 +11,14 @@ use super::prepare::{prepare, Prepared};
 use super::relaxation::{Relaxation, RelaxationProblem};
 use crate::clarabel_backend::check_program;
 use crate::error::SolverError;
-use crate::solution::{Solution, SolveStats, Status};
+use crate::solution::{Progress, Solution, SolveStats, Status};
 use crate::solver::SolveOptions;
 use rayon::prelude::*;
 use riskcone_dsl::{ConeProgram, CscMatrix};
 use std::time::{Duration, Instant};
+
+/// At most one trace point per this interval, besides those of new incumbents.
+const TRACE_EVERY: Duration = Duration::from_millis(20);
 
 /// Why the loop stopped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -140,6 +143,17 @@ impl Tree {
         (improved, stop)
     }
 
+    fn progress(&self, sign: f64, start: Instant) -> Progress {
+        let row = self.log_row(sign);
+        Progress {
+            time_s: start.elapsed().as_secs_f64(),
+            nodes: row.nodes,
+            incumbent: row.incumbent,
+            bound: row.bound,
+            gap: row.gap,
+        }
+    }
+
     fn log_row(&self, sign: f64) -> LogRow {
         let inc = self.incumbent.as_ref().map(|c| c.value);
         let bound = self.bound();
@@ -212,6 +226,7 @@ pub(crate) fn solve<S: Relaxation>(
         iterations: solution.stats.iterations + found.stats.iterations,
         nodes: solution.stats.nodes + found.stats.nodes,
         reduced_accuracy: solution.stats.reduced_accuracy || found.stats.reduced_accuracy,
+        trace: Vec::new(),
     };
     Ok(Solution::without_point(status, stats))
 }
@@ -279,10 +294,15 @@ fn run<S: Relaxation>(
     );
 
     let mut tree = Tree::new();
+    let mut trace = Vec::new();
+    let mut last_trace = start;
     if let Some(x0) = &options.initial_solution {
         let c = initial_incumbent(&mut workers[0], &ctx, x0)?;
-        if tree.offer(c) && log.due(true) {
-            log.row(&tree.log_row(sign), true);
+        if tree.offer(c) {
+            trace.push(tree.progress(sign, start));
+            if log.due(true) {
+                log.row(&tree.log_row(sign), true);
+            }
         }
     }
 
@@ -334,6 +354,10 @@ fn run<S: Relaxation>(
         if log.due(improved) {
             log.row(&tree.log_row(sign), improved);
         }
+        if improved || last_trace.elapsed() >= TRACE_EVERY {
+            last_trace = Instant::now();
+            trace.push(tree.progress(sign, start));
+        }
         if let Some(s) = stop {
             break s;
         }
@@ -357,9 +381,12 @@ fn run<S: Relaxation>(
         iterations: workers.iter().map(|w| w.iterations).sum(),
         nodes: tree.nodes,
         reduced_accuracy: workers.iter().any(|w| w.reduced_accuracy),
+        trace: Vec::new(),
     };
     let row = tree.log_row(sign);
     log.summary(status.as_str(), &row, stats.iterations);
+    trace.push(tree.progress(sign, start));
+    let stats = SolveStats { trace, ..stats };
     if matches!(status, Status::Infeasible | Status::Unbounded) {
         return Ok((
             Solution::without_point(status, stats),
