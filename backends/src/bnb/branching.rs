@@ -8,8 +8,10 @@
 //! branches on the most fractional integer (ties: the lowest index), `x <= floor(v)` and
 //! `x >= floor(v) + 1`.
 //!
-//! The Big-M rows each binary switches ([`OneHotGroup::rows`](riskcone_dsl::OneHotGroup)) tell
-//! more: a fractional group is *repairable* at a point when one of its faces' rows holds there
+//! The Big-M rows each binary switches ([`OneHotGroup::rows`](riskcone_dsl::OneHotGroup):
+//! nonnegative rows, or second-order cones with the binary in the head, as the risk rows of
+//! Theorem 1 are) tell more: a fractional group is *repairable* at a point when one of its
+//! faces' rows holds there
 //! with that face's binary set to 1 (the point already avoids the obstacle by that face; the
 //! most satisfied face is the repair). Groups that are not repairable are branched on first,
 //! then fractional integers outside groups, and repairable groups last; when every fractional
@@ -22,8 +24,11 @@
 //! exactly the group's columns): the children partition the node only then. Groups without
 //! such a row are left to variable branching.
 //!
-//! Children are returned least preferred first, so that the preferred child (the face with the
-//! largest value, the half holding more of the mass, the nearer rounding) is processed first.
+//! Children are returned least preferred first, so that the preferred child is processed
+//! first: the face whose rows are least violated at the node's point with its binary at 1
+//! (when the rows are known; else the face with the largest value), the half holding more of
+//! the mass, the nearer rounding. On scene 1 ordering by slack rather than by the binary's
+//! value took the four planners from 25/25/29/53 nodes to 26/28/29/34.
 
 use super::node::{BoundChange, Node};
 use super::prepare::Prepared;
@@ -52,7 +57,9 @@ pub(crate) fn fractionality(v: f64) -> f64 {
 /// Slack below which a switched row counts as violated (relative to `max(1, |b|)`).
 const ROW_TOL: f64 = 1e-7;
 
-/// One row a face's binary switches: `s = b - sum a_j x_j >= 0`, read with the binary at 1.
+/// One row a face's binary switches: `s = b - sum a_j x_j >= 0`, read with the binary at 1;
+/// or the head of a second-order cone whose binary sits in the head, `s_0 >= ||s_1..||`
+/// with the tail rows in `tail`.
 #[derive(Clone, Debug, PartialEq)]
 struct SwitchedRow {
     /// `(column, coefficient)` of the row, the binary's own entry included.
@@ -60,13 +67,28 @@ struct SwitchedRow {
     b: f64,
     /// The face binary's column and coefficient in the row.
     z: (usize, f64),
+    /// The cone's tail rows `(entries, b)` (empty for a nonnegative row).
+    tail: Vec<(Vec<(usize, f64)>, f64)>,
 }
 
 impl SwitchedRow {
-    /// The row's slack at `x` with the binary at 1.
+    /// The row's slack at `x` with the binary at 1 (for a cone, `s_0 - ||s_1..||`).
     fn slack(&self, x: &[f64]) -> f64 {
         let ax: f64 = self.entries.iter().map(|&(j, a)| a * x[j]).sum();
-        self.b - ax - self.z.1 * (1.0 - x[self.z.0])
+        let head = self.b - ax - self.z.1 * (1.0 - x[self.z.0]);
+        if self.tail.is_empty() {
+            return head;
+        }
+        let norm = self
+            .tail
+            .iter()
+            .map(|(entries, b)| {
+                let s = b - entries.iter().map(|&(j, a)| a * x[j]).sum::<f64>();
+                s * s
+            })
+            .sum::<f64>()
+            .sqrt();
+        head - norm
     }
 }
 
@@ -90,16 +112,28 @@ pub(crate) struct Branching {
     in_group: Vec<bool>,
 }
 
-/// True when row `r` is an equality (`Zero` cone) or `Nonnegative` row, by cone.
-fn row_cones(program: &ConeProgram) -> Vec<u8> {
+/// The cone a row belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum RowCone {
+    Zero,
+    Nonnegative,
+    /// The head of a second-order cone of this dimension.
+    SocHead(usize),
+    SocTail,
+}
+
+/// The [`RowCone`] of every row.
+fn row_cones(program: &ConeProgram) -> Vec<RowCone> {
     let mut kind = Vec::with_capacity(program.m());
     for cone in &program.cones {
-        let code = match cone {
-            Cone::Zero(_) => 0u8,
-            Cone::Nonnegative(_) => 1,
-            Cone::SecondOrder(_) => 2,
-        };
-        kind.extend(std::iter::repeat(code).take(cone.dim()));
+        match cone {
+            Cone::Zero(d) => kind.extend(std::iter::repeat(RowCone::Zero).take(*d)),
+            Cone::Nonnegative(d) => kind.extend(std::iter::repeat(RowCone::Nonnegative).take(*d)),
+            Cone::SecondOrder(d) => {
+                kind.push(RowCone::SocHead(*d));
+                kind.extend(std::iter::repeat(RowCone::SocTail).take(d.saturating_sub(1)));
+            }
+        }
     }
     kind
 }
@@ -109,7 +143,7 @@ fn verify_group(
     program: &ConeProgram,
     prep: &Prepared<'_>,
     rows: &[Vec<(usize, f64)>],
-    cones: &[u8],
+    cones: &[RowCone],
     vars: &[usize],
 ) -> Option<Vec<u32>> {
     if vars.len() < 2 {
@@ -140,9 +174,9 @@ fn verify_group(
             continue;
         }
         match (cones[r], c > 0.0) {
-            (0, _) => equal = true,
-            (1, true) => at_most = true,
-            (1, false) => at_least = true,
+            (RowCone::Zero, _) => equal = true,
+            (RowCone::Nonnegative, true) => at_most = true,
+            (RowCone::Nonnegative, false) => at_least = true,
             _ => {}
         }
     }
@@ -150,11 +184,11 @@ fn verify_group(
 }
 
 /// The switched rows of each face of `group`, when all are nonnegative rows holding the
-/// face's binary.
+/// face's binary or whole second-order cones with the binary in the head.
 fn switched_rows(
     program: &ConeProgram,
     rows: &[Vec<(usize, f64)>],
-    cones: &[u8],
+    cones: &[RowCone],
     group: &riskcone_dsl::OneHotGroup,
 ) -> Option<Vec<Vec<SwitchedRow>>> {
     if group.rows.len() != group.vars.len() || group.rows.iter().all(Vec::is_empty) {
@@ -165,14 +199,26 @@ fn switched_rows(
         let zcol = group.vars[f];
         let mut out = Vec::with_capacity(face_rows.len());
         for &r in face_rows {
-            if r >= rows.len() || cones[r] != 1 {
-                return None;
-            }
+            let tail = match cones.get(r)? {
+                RowCone::Nonnegative => Vec::new(),
+                RowCone::SocHead(d) => (r + 1..r + d)
+                    .map(|t| {
+                        let entries = rows.get(t)?;
+                        // The binary must switch the head only.
+                        (!entries.iter().any(|&(j, _)| j == zcol))
+                            .then(|| (entries.clone(), program.b[t]))
+                    })
+                    .collect::<Option<Vec<_>>>()?,
+                // Read with its head.
+                RowCone::SocTail => continue,
+                RowCone::Zero => return None,
+            };
             let coef = rows[r].iter().find(|&&(j, _)| j == zcol)?.1;
             out.push(SwitchedRow {
                 entries: rows[r].clone(),
                 b: program.b[r],
                 z: (zcol, coef),
+                tail,
             });
         }
         faces.push(out);
@@ -230,6 +276,12 @@ impl Branching {
     /// rows hold with the most slack when its binary is 1), written to `repairs` (one entry
     /// per group, `None` otherwise). True when the point is repairable: every fractional group
     /// has a repair and every integer outside the groups is integral.
+    ///
+    /// `order` (one entry per integer, preset by the caller to `xint`) gets, for the free
+    /// faces of fractional groups with known rows, the face's slack at `x` with its binary at
+    /// 1: the least violated face is the one the search tries first, a better guide than the
+    /// relaxation's value of the binary, which Big-M rows spread over the faces.
+    #[allow(clippy::too_many_arguments)]
     pub fn classify(
         &self,
         x: &[f64],
@@ -238,6 +290,7 @@ impl Branching {
         upper: &[f64],
         int_tol: f64,
         repairs: &mut [Option<u32>],
+        order: &mut [f64],
     ) -> bool {
         let mut repairable = (0..xint.len())
             .all(|k| self.in_group[k] || lower[k] == upper[k] || fractionality(xint[k]) <= int_tol);
@@ -256,6 +309,7 @@ impl Branching {
                     let slack = rows
                         .iter()
                         .fold(f64::INFINITY, |m, r| m.min(r.slack(x) / r.b.abs().max(1.0)));
+                    order[k] = slack;
                     if slack >= -ROW_TOL && best.map_or(true, |(_, s)| slack > s) {
                         best = Some((f as u32, slack));
                     }
@@ -268,8 +322,9 @@ impl Branching {
     }
 
     /// Children of a node whose point `xint` (one value per integer) has a fractional
-    /// integer, given the node's bounds and the repairs of [`classify`](Self::classify):
-    /// groups without a repair first, then integers outside groups, then repairable groups.
+    /// integer, given the node's bounds and the repairs and face order of
+    /// [`classify`](Self::classify): groups without a repair first, then integers outside
+    /// groups, then repairable groups; a group's faces in decreasing `order`.
     #[allow(clippy::too_many_arguments)]
     pub fn branch(
         &self,
@@ -280,9 +335,11 @@ impl Branching {
         upper: &[f64],
         int_tol: f64,
         repairs: &[Option<u32>],
+        order: &[f64],
     ) -> Vec<Node> {
+        let weight = |k: usize| order[k];
         if let Some(gi) = self.pick_group(xint, lower, upper, int_tol, |gi| repairs[gi].is_none()) {
-            return self.group_children(node, bound, &self.groups[gi], |k| xint[k], lower, upper);
+            return self.group_children(node, bound, &self.groups[gi], weight, lower, upper);
         }
         let outside = most_fractional(xint, lower, upper, |k| !self.in_group[k])
             .filter(|&(_, f)| f > int_tol);
@@ -290,7 +347,7 @@ impl Branching {
             return variable_children(node, bound, k, xint[k], lower, upper);
         }
         if let Some(gi) = self.pick_group(xint, lower, upper, int_tol, |gi| repairs[gi].is_some()) {
-            return self.group_children(node, bound, &self.groups[gi], |k| xint[k], lower, upper);
+            return self.group_children(node, bound, &self.groups[gi], weight, lower, upper);
         }
         match most_fractional(xint, lower, upper, |_| true).filter(|&(_, f)| f > int_tol) {
             Some((k, _)) => variable_children(node, bound, k, xint[k], lower, upper),
@@ -369,14 +426,16 @@ impl Branching {
     }
 
     /// A rounding of `xint` within the bounds, written to `out`: each group's repair (when
-    /// `repairs` has one) or else its largest free face set to 1 and the others to 0, every
-    /// other integer to its nearest value.
+    /// `repairs` has one) or else its free face of largest `order` (see
+    /// [`classify`](Self::classify)) set to 1 and the others to 0, every other integer to its
+    /// nearest value.
     pub fn rounding(
         &self,
         xint: &[f64],
         lower: &[f64],
         upper: &[f64],
         repairs: &[Option<u32>],
+        order: &[f64],
         out: &mut [f64],
     ) {
         for k in 0..xint.len() {
@@ -391,7 +450,7 @@ impl Branching {
                         pick = Some(k);
                         break;
                     }
-                    if upper[k] >= 1.0 && pick.map_or(true, |p| xint[k] > xint[p]) {
+                    if upper[k] >= 1.0 && pick.map_or(true, |p| order[k] > order[p]) {
                         pick = Some(k);
                     }
                 }
@@ -524,7 +583,7 @@ fn variable_children(
 mod tests {
     use super::super::prepare::prepare;
     use super::*;
-    use riskcone_dsl::{Model, OneHotGroup};
+    use riskcone_dsl::{norm2, AffExpr, Model, OneHotGroup};
 
     /// Four binaries with `sum = 1` (or only `sum >= 1` when `exact` is false), as one group.
     fn grouped(exact: bool, step: usize) -> ConeProgram {
@@ -576,7 +635,7 @@ mod tests {
         let br = branching_of(&grouped(true, 0), BranchingRule::Auto);
         let (lo, up) = (vec![0.0; 4], vec![1.0; 4]);
         let x = [0.1, 0.5, 0.0, 0.4];
-        let kids = br.branch(&Node::root(), 2.0, &x, &lo, &up, 1e-6, &[None]);
+        let kids = br.branch(&Node::root(), 2.0, &x, &lo, &up, 1e-6, &[None], &x);
         assert_eq!(kids.len(), 4);
         // Processed last-to-first: faces 1, 3, 0, 2.
         let chosen: Vec<u32> = kids
@@ -610,7 +669,7 @@ mod tests {
         let br = branching_of(&p, BranchingRule::Auto);
         let (lo, up) = (vec![0.0; 6], vec![1.0; 6]);
         let x = [0.5, 0.5, 0.2, 0.8, 0.4, 0.6];
-        let kids = br.branch(&Node::root(), 0.0, &x, &lo, &up, 1e-6, &[None; 3]);
+        let kids = br.branch(&Node::root(), 0.0, &x, &lo, &up, 1e-6, &[None; 3], &x);
         let ks: Vec<u32> = kids[0].changes.iter().map(|c| c.k).collect();
         assert_eq!(ks, vec![4, 5]);
     }
@@ -624,7 +683,16 @@ mod tests {
         let p = m.compile().unwrap();
         let br = branching_of(&p, BranchingRule::Auto);
         let (lo, up) = (vec![0.0, 0.0], vec![5.0, 1.0]);
-        let kids = br.branch(&Node::root(), 0.0, &[2.7, 0.1], &lo, &up, 1e-6, &[]);
+        let kids = br.branch(
+            &Node::root(),
+            0.0,
+            &[2.7, 0.1],
+            &lo,
+            &up,
+            1e-6,
+            &[],
+            &[2.7, 0.1],
+        );
         // k is most fractional (0.3 > 0.1); 2.7 is nearer 3, so "k >= 3" comes last.
         assert_eq!(
             kids[0].changes[0],
@@ -674,7 +742,7 @@ mod tests {
         let br = branching_of(&p, BranchingRule::Auto);
         let (lo, up) = (vec![0.0; 6], vec![1.0; 6]);
         let x = [0.05, 0.05, 0.1, 0.2, 0.3, 0.3];
-        let kids = br.branch(&Node::root(), 0.0, &x, &lo, &up, 1e-6, &[None]);
+        let kids = br.branch(&Node::root(), 0.0, &x, &lo, &up, 1e-6, &[None], &x);
         // Half the mass (0.5) is reached at face 4: halves {0..4} and {5}.
         assert_eq!(kids.len(), 2);
         let zeros = |n: &Node| n.changes.iter().map(|c| c.k).collect::<Vec<_>>();
@@ -691,6 +759,7 @@ mod tests {
             &[0.0; 4],
             &[1.0; 4],
             &[None],
+            &[0.3, 0.3, 0.4, 0.0],
             &mut out,
         );
         assert_eq!(out, vec![0.0, 0.0, 1.0, 0.0]);
@@ -758,20 +827,95 @@ mod tests {
         let xint: Vec<f64> = p.integers.iter().map(|&j| x[j]).collect();
         let (lo, up) = (vec![0.0; 8], vec![1.0; 8]);
         let mut repairs = vec![None; 2];
-        let repairable = br.classify(&x, &xint, &lo, &up, 1e-6, &mut repairs);
+        let mut order = xint.clone();
+        let repairable = br.classify(&x, &xint, &lo, &up, 1e-6, &mut repairs, &mut order);
         assert_eq!(repairs, vec![Some(0), None]);
         assert!(!repairable);
         // The unrepairable step-1 group is branched on although step 0 comes first.
-        let kids = br.branch(&Node::root(), 0.0, &xint, &lo, &up, 1e-6, &repairs);
+        let kids = br.branch(&Node::root(), 0.0, &xint, &lo, &up, 1e-6, &repairs, &order);
         assert_eq!(kids.len(), 4);
         assert!(kids.iter().all(|n| n.changes.iter().all(|c| c.k >= 4)));
         // The rounding uses the repair for step 0.
         let mut out = vec![0.0; 8];
-        br.rounding(&xint, &lo, &up, &repairs, &mut out);
+        br.rounding(&xint, &lo, &up, &repairs, &order, &mut out);
         assert_eq!(&out[..4], &[1.0, 0.0, 0.0, 0.0]);
         // With q = (0, -3) beyond face 3 (y <= -1), both groups are repairable.
         x[cols[7]] = -3.0;
-        assert!(br.classify(&x, &xint, &lo, &up, 1e-6, &mut repairs));
+        let mut order = xint.clone();
+        assert!(br.classify(&x, &xint, &lo, &up, 1e-6, &mut repairs, &mut order));
         assert_eq!(repairs, vec![Some(0), Some(3)]);
+    }
+
+    #[test]
+    fn faces_in_second_order_cones_are_repaired_and_ordered_by_slack() {
+        // p outside the disc of radius 1 about (0, 0) by face 0 (x >= 1 + ||y|| / 4, a
+        // second-order cone whose head carries the binary) or face 1 (x <= -1), M = 10.
+        let mut m = Model::new();
+        let p = m.add_vector("p", 2).unwrap();
+        let z = m.add_binary_vector("z", 2).unwrap();
+        let (x, y) = (AffExpr::from(p[0]), AffExpr::from(p[1]));
+        m.add_named(
+            "f0",
+            norm2(vec![0.25 * y]).leq(x.clone() - 1.0 + 10.0 * (1.0 - z[0])),
+        )
+        .unwrap();
+        m.add_named("f1", (x + 1.0).leq(10.0 * (1.0 - z[1])))
+            .unwrap();
+        m.add(z.expr().sum().eq_to(1.0)).unwrap();
+        m.minimize(AffExpr::from(0.0));
+        let mut prog = m.compile().unwrap();
+        let rows = |label: &str| -> Vec<usize> {
+            (0..prog.m())
+                .filter(|&r| prog.statements[prog.rows[r].statement].label == label)
+                .collect()
+        };
+        let group_rows = vec![rows("f0"), rows("f1")];
+        prog.groups = vec![OneHotGroup {
+            vars: z.iter().map(|v| v.index()).collect(),
+            step: Some(0),
+            obstacle: None,
+            mode: None,
+            rows: group_rows,
+        }];
+        let br = branching_of(&prog, BranchingRule::Auto);
+        let (lo, up) = (vec![0.0; 2], vec![1.0; 2]);
+        let point = |px: f64, py: f64, z0: f64| {
+            let mut v = vec![0.0; prog.n];
+            v[p[0].index()] = px;
+            v[p[1].index()] = py;
+            v[z[0].index()] = z0;
+            v[z[1].index()] = 1.0 - z0;
+            v
+        };
+        let xint_of = |v: &[f64]| -> Vec<f64> { prog.integers.iter().map(|&j| v[j]).collect() };
+        // (2, 2): face 0 holds with slack 2 - 1 - 0.5 = 0.5 (the cone), face 1 is violated by 3.
+        let v = point(2.0, 2.0, 0.3);
+        let xint = xint_of(&v);
+        let mut repairs = vec![None];
+        let mut order = xint.clone();
+        assert!(br.classify(&v, &xint, &lo, &up, 1e-6, &mut repairs, &mut order));
+        assert_eq!(repairs, vec![Some(0)]);
+        let k0 = prog
+            .integers
+            .iter()
+            .position(|&j| j == z[0].index())
+            .unwrap();
+        let k1 = 1 - k0;
+        // Slacks are relative to max(1, |b|), here b = 9 for both rows (1 - 10 moved over).
+        assert!((9.0 * order[k0] - 0.5).abs() < 1e-12, "{order:?}");
+        assert!((9.0 * order[k1] + 3.0).abs() < 1e-12, "{order:?}");
+        // (1.2, 4): the cone is violated (1.2 - 1 - 1 = -0.8), face 1 by 2.2: no repair, and
+        // face 0 (least violated) is the preferred child, returned last, although z0 = 0.3.
+        let v = point(1.2, 4.0, 0.3);
+        let xint = xint_of(&v);
+        let mut order = xint.clone();
+        assert!(!br.classify(&v, &xint, &lo, &up, 1e-6, &mut repairs, &mut order));
+        assert_eq!(repairs, vec![None]);
+        let kids = br.branch(&Node::root(), 0.0, &xint, &lo, &up, 1e-6, &repairs, &order);
+        let preferred = kids.last().unwrap();
+        assert!(preferred
+            .changes
+            .iter()
+            .any(|c| c.k as usize == k0 && c.lower == 1.0));
     }
 }

@@ -146,6 +146,8 @@ pub(crate) struct Worker<S> {
     lower: Vec<f64>,
     upper: Vec<f64>,
     xint: Vec<f64>,
+    /// Preference among a group's faces for the children's order (see `Branching::classify`).
+    order: Vec<f64>,
     /// The repair of each group at the last point ([`Branching::classify`]).
     repairs: Vec<Option<u32>>,
     /// Values at which [`fix_solve`](Self::fix_solve) fixes the integers.
@@ -170,6 +172,7 @@ impl<S: RelaxationSession> Worker<S> {
             lower: prep.lower.clone(),
             upper: prep.upper.clone(),
             xint: vec![0.0; count],
+            order: vec![0.0; count],
             repairs: vec![None; groups],
             fixed: vec![0.0; count],
             point: vec![0.0; prep.program.n],
@@ -262,6 +265,7 @@ impl<S: RelaxationSession> Worker<S> {
         let free = |k: usize| self.lower[k] < self.upper[k];
         let fractional = (0..self.xint.len()).any(|k| free(k) && fractionality(self.xint[k]) > tol);
         if fractional {
+            self.order.copy_from_slice(&self.xint);
             let repairable = ctx.branching.classify(
                 x,
                 &self.xint,
@@ -269,6 +273,7 @@ impl<S: RelaxationSession> Worker<S> {
                 &self.upper,
                 tol,
                 &mut self.repairs,
+                &mut self.order,
             );
             // The rounding heuristic at the root, and wherever the point is repairable: then
             // the repaired point itself is usually feasible and as good as the bound, which
@@ -279,6 +284,7 @@ impl<S: RelaxationSession> Worker<S> {
                     &self.lower,
                     &self.upper,
                     &self.repairs,
+                    &self.order,
                     &mut self.fixed,
                 );
                 let repaired = if repairable {
@@ -311,6 +317,7 @@ impl<S: RelaxationSession> Worker<S> {
                     &self.upper,
                     tol,
                     &self.repairs,
+                    &self.order,
                 )
             };
             return Evaluation {
