@@ -117,7 +117,11 @@ pub fn face_samples(
     let rt = frame.rotation.transpose();
     let mut out: [Vec<Vector3<f64>>; 4] = std::array::from_fn(|_| Vec::with_capacity(poses.len()));
     for (s, pose) in poses.iter().enumerate() {
-        pose.check_finite(&format!("pose {s}"))?;
+        // The message is built only for a bad pose: formatting it for every sample cost a
+        // fifth of compiling scene 1.
+        if !pose.is_finite() {
+            pose.check_finite(&format!("pose {s}"))?;
+        }
         let shifted = Pose::new(pose.x - frame.origin.x, pose.y - frame.origin.y, pose.yaw);
         for (i, c) in face_coefficients(rect, &shifted, convention)
             .iter()

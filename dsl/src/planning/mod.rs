@@ -94,6 +94,11 @@ impl Pose {
         Vector2::new(self.yaw.cos(), self.yaw.sin())
     }
 
+    /// True when every component is finite (no NaN or infinity).
+    pub fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.yaw.is_finite()
+    }
+
     /// `Err` when a component is NaN or infinite; `what` names the pose in the message.
     pub fn check_finite(&self, what: &str) -> Result<(), PlanningError> {
         check_finite(|| format!("{what}.x"), self.x)?;

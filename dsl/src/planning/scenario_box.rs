@@ -52,7 +52,9 @@ impl ScenarioBox {
         }
         obstacle.validate()?;
         for (s, p) in poses.iter().enumerate() {
-            p.check_finite(&format!("pose {s}"))?;
+            if !p.is_finite() {
+                p.check_finite(&format!("pose {s}"))?;
+            }
         }
         let yaw = poses.iter().map(|p| p.yaw).sum::<f64>() / poses.len() as f64;
         check_finite(|| "mean yaw".to_string(), yaw)?;

@@ -103,10 +103,12 @@ impl ObstacleSamples {
                     });
                 }
                 for (t, p) in tr.iter().enumerate() {
-                    p.check_finite(&format!(
-                        "obstacle {obstacle} mode {k} sample {s} step {}",
-                        t + 1
-                    ))?;
+                    if !p.is_finite() {
+                        p.check_finite(&format!(
+                            "obstacle {obstacle} mode {k} sample {s} step {}",
+                            t + 1
+                        ))?;
+                    }
                 }
             }
         }
