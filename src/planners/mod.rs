@@ -25,7 +25,7 @@ pub mod montecarlo;
 pub mod obstacles;
 pub mod solve;
 
-pub use solve::{default_solve_options, default_solver, solve, PlanResult};
+pub use solve::{default_solve_options, default_solver, default_threads, solve, PlanResult};
 
 use std::time::Instant;
 

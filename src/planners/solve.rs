@@ -45,13 +45,22 @@ pub fn default_solver() -> Box<dyn Solver> {
     Box::new(BranchAndBound::new())
 }
 
-/// Options of [`default_solver`] for a relative gap and time limit.
+/// Options of [`default_solver`] for a relative gap and time limit, searching on
+/// [`default_threads`] threads.
 pub fn default_solve_options(rel_gap: f64, time_limit: Option<f64>) -> SolveOptions {
     SolveOptions {
         rel_gap,
         time_limit,
+        threads: default_threads(),
         ..SolveOptions::default()
     }
+}
+
+/// The cores of this machine, at most 4: branch and bound solves that many open nodes at
+/// once (on scene 1, two threads on two cores about halve the time to proven optimality;
+/// beyond four the extra nodes of each batch are mostly wasted on trees this small).
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get().min(4))
 }
 
 /// Solves the planner's program with `backend` and reads the plan back.
