@@ -1,0 +1,320 @@
+//! The benchmark harness of examples/bench_planners.rs and examples/scaling.rs (their shared
+//! module, included here) and benches/compare_solvers.py.
+//!
+//! - medians, relative differences, tables, ticks and the comparison rows, on hand-worked
+//!   values;
+//! - the clocks: the thread's CPU clock (clock_gettime) against the process's clock ticks in
+//!   /proc/self/stat, two independent counters;
+//! - one planner measured on a small synthetic scene: the reported optimum is the planner's
+//!   (`planners::solve`), the root relaxation bounds it from below;
+//! - compare_solvers.py on CBF files with optima worked out by hand (a second-order cone and a
+//!   rotated cone), and on the small synthetic planner against riskcone's optimum. SCIP
+//!   (pyscipopt) is required under `CI=true` (the CI script installs it), CPLEX is optional;
+//!   otherwise a missing solver prints a note and the check passes.
+
+#[path = "../examples/bench_util/mod.rs"]
+mod bench_util;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use bench_util::*;
+use riskcone::backends::BranchAndBound;
+use riskcone::dsl::{cbf, norm2, AffExpr, ConeProgram, Model};
+use riskcone::planners::{self, Method, PlannerOptions};
+use riskcone::scene::synthetic::{self, SyntheticOptions};
+
+#[test]
+fn medians_of_odd_and_even_counts() {
+    let s = summarize(&[3.0, 1.0, 2.0]).unwrap();
+    assert_eq!((s.median, s.min, s.max), (2.0, 1.0, 3.0));
+    // Even count: the mean of the middle two, as Python's statistics.median([4, 1, 3, 2]).
+    assert_eq!(summarize(&[4.0, 1.0, 3.0, 2.0]).unwrap().median, 2.5);
+    assert!(summarize(&[]).is_none());
+    assert!(summarize(&[1.0, f64::NAN]).is_none());
+}
+
+#[test]
+fn median_of_runs_stopped_by_a_limit() {
+    // Two of three finished: the median is the slower finished one.
+    assert_eq!(median_finished(&[Some(1.0), None, Some(3.0)]), Some(3.0));
+    // Two of three stopped: the median run did not finish.
+    assert_eq!(median_finished(&[Some(1.0), None, None]), None);
+    // Even count with one unfinished middle value: unknown, so not a number.
+    assert_eq!(median_finished(&[Some(1.0), None]), None);
+    assert_eq!(median_finished(&[]), None);
+}
+
+#[test]
+fn relative_differences_and_lists() {
+    assert!((rel_diff(-11.0, -11.000011) - 1e-6).abs() < 1e-9);
+    assert_eq!(rel_diff(0.0, 0.0), 0.0);
+    assert_eq!(parse_list("0,1, 2").unwrap(), vec![0, 1, 2]);
+    assert!(parse_list("none").unwrap().is_empty());
+    assert!(parse_list("1,x").is_err());
+}
+
+#[test]
+fn tables_are_aligned_markdown() {
+    let t = table(&["a", "long"], &[vec!["xyz".into(), "1".into()]]);
+    let lines: Vec<&str> = t.lines().collect();
+    assert_eq!(lines[0], "| a   | long |");
+    assert_eq!(lines[1], "| --- | ---- |");
+    assert_eq!(lines[2], "| xyz | 1    |");
+}
+
+#[test]
+fn decade_ticks_are_labelled_in_seconds() {
+    let t = decade_ticks(-3, 1);
+    let labels: Vec<&str> = t.iter().map(|(_, s)| s.as_str()).collect();
+    assert_eq!(labels, ["1 ms", "10 ms", "100 ms", "1 s", "10 s"]);
+    assert_eq!(t[0].0, -3.0);
+    assert_eq!(log_clamped(0.05, -3.0, 1.0), 0.05f64.log10());
+    assert_eq!(log_clamped(0.0, -3.0, 1.0), -3.0);
+    assert_eq!(log_clamped(1e6, -3.0, 1.0), 1.0);
+}
+
+#[test]
+fn comparison_rows_give_ratios_and_flag_differing_optima() {
+    let json = r#"[{"file": "a.cbf", "notes": ["cplex: skipped"],
+        "scip_s": 2.0, "scip_cpu_s": 0.5, "scip_obj": -11.0000001, "scip_status": "optimal",
+        "cplex_s": null, "cplex_cpu_s": null, "cplex_obj": null, "cplex_status": null}]"#;
+    let others = parse_compare_json(json).unwrap();
+    assert_eq!(others.len(), 1);
+    assert_eq!(others[0].notes, ["cplex: skipped"]);
+    let row = CompareRow::new("scene 1 MTA", 0.025, Some(-11.0), &others[0], true);
+    assert_eq!(row.scip_s, Some(0.5));
+    assert!(!row.flagged(), "1e-8 relative is within 1e-6");
+    let cells = row.cells();
+    assert_eq!(cells[5], "20.0x"); // 0.5 s / 25 ms
+    assert_eq!(cells[4], "n/a");
+    let wall = CompareRow::new("scene 1 MTA", 0.025, Some(-11.0), &others[0], false);
+    assert_eq!(wall.cells()[5], "80.0x");
+    let off = CompareRow::new("x", 0.025, Some(-10.9999), &others[0], true);
+    assert!(off.flagged());
+    assert!(off.cells()[7].ends_with("(!)"));
+}
+
+#[test]
+fn thread_and_process_cpu_clocks_agree() {
+    let (Some(t0), Some(p0)) = (thread_cpu_s(), process_cpu_ticks_s()) else {
+        eprintln!("note: no /proc CPU clocks here (not Linux); skipping");
+        return;
+    };
+    let pc0 = process_cpu_s().unwrap();
+    // Spin until the thread clock has advanced 0.3 s.
+    let mut x = 0u64;
+    while thread_cpu_s().unwrap() - t0 < 0.3 {
+        for i in 0..10_000u64 {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(i);
+        }
+    }
+    std::hint::black_box(x);
+    let dp = process_cpu_ticks_s().unwrap() - p0;
+    // The process clock counts 10 ms ticks and every thread of the test binary (other tests
+    // run in parallel): at least the 0.3 s of this thread, less a tick or two.
+    assert!(
+        dp >= 0.28,
+        "process CPU advanced {dp} s for 0.3 s of thread CPU"
+    );
+    let dpc = process_cpu_s().unwrap() - pc0;
+    assert!(
+        dpc >= 0.3,
+        "process clock advanced {dpc} s for 0.3 s of thread CPU"
+    );
+    let (_, t) = timed(|| std::thread::sleep(std::time::Duration::from_millis(50)));
+    assert!(t.wall_s >= 0.05);
+    assert!(t.cpu_s < 0.03, "sleeping used {} s of CPU", t.cpu_s);
+}
+
+fn small_scene() -> riskcone::scene::Scene {
+    synthetic::generate(
+        3,
+        &SyntheticOptions {
+            vehicles: 2,
+            horizon: 5,
+            max_modes: 2,
+            samples_per_vehicle: 200,
+            ..SyntheticOptions::default()
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn measured_optimum_is_the_planners_and_the_root_bounds_it() {
+    let scene = small_scene();
+    let figs = measure_planner("small", &scene, Method::Mta, 1).unwrap();
+    assert_eq!(figs.bnb.len(), 1);
+    assert_eq!(figs.build.len(), 1);
+    assert!(figs.build[0].wall_s > 0.0 && figs.root[0].wall_s > 0.0);
+    let optimum = figs.optimum().expect("proven optimal");
+    // The planner solved on its own, as `riskcone plan` does.
+    let planner = planners::build(&scene, Method::Mta, &PlannerOptions::default()).unwrap();
+    let alone = planners::solve(&planner, &BranchAndBound::new(), &bnb_options(None)).unwrap();
+    assert_eq!(alone.status, "optimal");
+    let want = alone.cost.unwrap();
+    assert!(
+        rel_diff(optimum, want) <= 1e-9,
+        "measured {optimum}, planner {want}"
+    );
+    // A minimisation: the continuous relaxation is a lower bound.
+    let root = figs.root_objective.expect("relaxation solved");
+    assert!(
+        root <= optimum + 1e-7 * optimum.abs().max(1.0),
+        "{root} > {optimum}"
+    );
+    assert_eq!(figs.planner.binaries, planner.binaries);
+}
+
+fn python_has(module: &str) -> bool {
+    Command::new("python3")
+        .args(["-c", &format!("import {module}")])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+/// SCIP and CPLEX availability, or None (after a note) when the check is to be skipped.
+fn solvers() -> Option<(bool, bool)> {
+    let (scip, cplex) = (python_has("pyscipopt"), python_has("cplex"));
+    if !scip {
+        let message = "python3 with pyscipopt is not available (pip install pyscipopt)";
+        if std::env::var("CI").as_deref() == Ok("true") {
+            panic!("{message}; CI requires it");
+        }
+        eprintln!("note: skipping the compare_solvers.py check: {message}");
+        return None;
+    }
+    if !cplex {
+        eprintln!("note: cplex is not installed (pip install cplex): SCIP only");
+    }
+    Some((scip, cplex))
+}
+
+fn write_temp(name: &str, program: &ConeProgram) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("riskcone-bench-harness-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join(name);
+    std::fs::write(&file, cbf::to_cbf_string(program).unwrap()).unwrap();
+    file
+}
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn close(a: Option<f64>, want: f64, tol: f64) -> bool {
+    a.is_some_and(|a| (a - want).abs() <= tol * (1.0 + want.abs()))
+}
+
+#[test]
+fn compare_script_finds_hand_worked_optima() {
+    let Some((_, cplex)) = solvers() else { return };
+    // min -(x + y), ||(x, y)|| <= 2.5, x, y integer in [-5, 5]: the integer points of the disc
+    // with the largest x + y are (2, 1) and (1, 2) (|(2, 2)| = 2.83 > 2.5): optimum -3 (the
+    // relaxation gives -2.5 sqrt 2 = -3.54).
+    let mut m = Model::new();
+    let x = m.add_integer("x", -5.0, 5.0).unwrap();
+    let y = m.add_integer("y", -5.0, 5.0).unwrap();
+    m.add(norm2(vec![AffExpr::from(x), AffExpr::from(y)]).leq(2.5))
+        .unwrap();
+    m.minimize(-(x + y));
+    let soc = write_temp("soc.cbf", &m.compile().unwrap());
+    // min (k - 2.6)^2 + z, k integer in [0, 5], z >= 0: k = 3, optimum 0.4^2 = 0.16; the
+    // squared objective is written as an epigraph in a rotated cone (CBF's QR).
+    let mut m = Model::new();
+    let k = m.add_integer("k", 0.0, 5.0).unwrap();
+    let z = m.add_bounded("z", 0.0, f64::INFINITY).unwrap();
+    m.minimize((k - 2.6).square() + z);
+    let qr = write_temp("qr.cbf", &m.compile().unwrap());
+    let others = run_compare_script(root(), &[soc.clone(), qr.clone()], 1).unwrap();
+    assert_eq!(others.len(), 2);
+    for (o, want) in others.iter().zip([-3.0, 0.16]) {
+        assert!(
+            close(o.scip.objective, want, 1e-6),
+            "SCIP on {}: {o:?}",
+            o.file
+        );
+        assert!(o.scip.wall_s.is_some_and(|t| t > 0.0));
+        assert!(o.scip.cpu_s.is_some());
+        if cplex {
+            assert!(
+                close(o.cplex.objective, want, 1e-6),
+                "CPLEX on {}: {o:?}",
+                o.file
+            );
+        } else {
+            assert!(o.cplex.objective.is_none());
+            assert!(o.notes.iter().any(|n| n.contains("cplex")), "{:?}", o.notes);
+        }
+    }
+    std::fs::remove_file(soc).ok();
+    std::fs::remove_file(qr).ok();
+}
+
+#[test]
+fn compare_script_skips_cplex_beyond_the_community_edition() {
+    let Some((_, cplex)) = solvers() else { return };
+    if !cplex {
+        eprintln!("note: cplex is not installed: skipping the size-limit check");
+        return;
+    }
+    // 1001 variables in [1, 2], minimise their sum: too big for the Community Edition.
+    let mut m = Model::new();
+    let v: Vec<_> = (0..1001)
+        .map(|i| m.add_bounded(&format!("v{i}"), 1.0, 2.0).unwrap())
+        .collect();
+    let sum = v.iter().fold(AffExpr::from(0.0), |acc, x| acc + *x);
+    m.minimize(sum);
+    let file = write_temp("big.cbf", &m.compile().unwrap());
+    let out = Command::new("python3")
+        .arg(root().join("benches/compare_solvers.py"))
+        .arg(&file)
+        .args(["--solvers", "cplex", "--repeat", "1", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let others = parse_compare_json(&String::from_utf8_lossy(&out.stdout)).unwrap();
+    assert!(others[0].cplex.objective.is_none());
+    assert!(
+        others[0]
+            .notes
+            .iter()
+            .any(|n| n.contains("Community Edition")),
+        "{:?}",
+        others[0].notes
+    );
+    std::fs::remove_file(file).ok();
+}
+
+#[test]
+fn compare_script_agrees_with_the_planners_optimum() {
+    let Some((_, cplex)) = solvers() else { return };
+    let scene = small_scene();
+    let planner = planners::build(&scene, Method::Cvar, &PlannerOptions::default()).unwrap();
+    let ours = planners::solve(&planner, &BranchAndBound::new(), &bnb_options(None))
+        .unwrap()
+        .cost
+        .unwrap();
+    let file = write_temp("small_cvar.cbf", &planner.program);
+    let others = run_compare_script(root(), std::slice::from_ref(&file), 1).unwrap();
+    // Both solve to relative gap 1e-6, SCIP with feasibility tolerance 1e-6 on the cones.
+    assert!(
+        close(others[0].scip.objective, ours, 1e-5),
+        "{:?} vs {ours}",
+        others[0]
+    );
+    if cplex {
+        assert!(
+            close(others[0].cplex.objective, ours, 1e-5),
+            "{:?} vs {ours}",
+            others[0]
+        );
+    }
+    std::fs::remove_file(file).ok();
+}
