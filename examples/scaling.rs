@@ -163,22 +163,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         )
     );
 
-    let chosen = anytime_runs(&runs, 4);
-    println!(
-        "\nAnytime behaviour ({}):\n",
-        if runs.iter().any(|r| !r.proven) {
-            "runs stopped by the time limit"
-        } else {
-            "no run hit the limit: the slowest runs"
-        }
-    );
-    print!(
-        "{}",
-        table(
-            &ANYTIME_HEADERS,
-            &chosen.iter().map(|r| anytime_cells(r)).collect::<Vec<_>>()
-        )
-    );
+    let stopped = stopped_runs(&runs, 12);
+    if stopped.is_empty() {
+        println!("\nEvery run was proven optimal within the limit.");
+    } else {
+        println!(
+            "\nRuns stopped by the time limit (the largest {}):\n",
+            stopped.len()
+        );
+        print!(
+            "{}",
+            table(
+                &ANYTIME_HEADERS,
+                &stopped.iter().map(|r| anytime_cells(r)).collect::<Vec<_>>()
+            )
+        );
+    }
+    let chosen = plotted_runs(&runs, 4);
 
     if let Some(file) = &args.svg {
         std::fs::write(
@@ -223,7 +224,7 @@ const TABLE_HEADERS: [&str; 9] = [
     "median time to optimality",
     "proven",
     "median compile ms",
-    "median wall ms",
+    "median CPU / wall ms, all runs",
 ];
 
 /// The runs of one (T, J).
@@ -236,6 +237,7 @@ struct Cell {
     /// CPU seconds of the proven runs, None for the others.
     times: Vec<Option<f64>>,
     wall: Vec<f64>,
+    cpu: Vec<f64>,
     gaps: Vec<f64>,
     compile: Vec<f64>,
 }
@@ -256,6 +258,7 @@ fn cells(runs: &[Run], horizons: &[u64], vehicles: &[u64]) -> Vec<Cell> {
                 nodes: rs.iter().map(|r| r.nodes).collect(),
                 times: rs.iter().map(|r| r.proven.then_some(r.cpu_s)).collect(),
                 wall: rs.iter().map(|r| r.wall_s).collect(),
+                cpu: rs.iter().map(|r| r.cpu_s).collect(),
                 gaps: rs
                     .iter()
                     .filter(|r| !r.proven)
@@ -285,7 +288,11 @@ impl Cell {
             None => {
                 let gap =
                     summarize(&self.gaps).map_or("n/a".into(), |s| format!("{:.1e}", s.median));
-                format!("> {limit} s (gap {gap})")
+                if gap == "inf" {
+                    format!("> {limit} s (no incumbent)")
+                } else {
+                    format!("> {limit} s (gap {gap})")
+                }
             }
         };
         vec![
@@ -301,32 +308,48 @@ impl Cell {
                 self.times.len()
             ),
             summarize(&self.compile).map_or("n/a".into(), |s| ms(s.median)),
-            summarize(&self.wall).map_or("n/a".into(), |s| ms(s.median)),
+            format!(
+                "{} / {}",
+                summarize(&self.cpu).map_or("n/a".into(), |s| ms(s.median)),
+                summarize(&self.wall).map_or("n/a".into(), |s| ms(s.median))
+            ),
         ]
     }
 }
 
-/// The runs to show the anytime behaviour of: those stopped by the limit, else the slowest;
-/// at most `k`, the largest first.
-fn anytime_runs(runs: &[Run], k: usize) -> Vec<&Run> {
-    let mut chosen: Vec<&Run> = runs.iter().filter(|r| !r.proven).collect();
-    if chosen.is_empty() {
-        chosen = runs.iter().collect();
-        chosen.sort_by(|a, b| b.wall_s.total_cmp(&a.wall_s));
-    } else {
-        chosen.sort_by(|a, b| {
-            (b.binaries, b.wall_s)
-                .partial_cmp(&(a.binaries, a.wall_s))
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-    }
-    chosen.truncate(k);
-    chosen
+/// Runs stopped by the limit, the largest (binaries, then wall time) first; at most `k`.
+fn stopped_runs(runs: &[Run], k: usize) -> Vec<&Run> {
+    let mut out: Vec<&Run> = runs.iter().filter(|r| !r.proven).collect();
+    out.sort_by(|a, b| {
+        (b.binaries, b.wall_s)
+            .partial_cmp(&(a.binaries, a.wall_s))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    out.truncate(k);
+    out
+}
+
+/// The runs whose anytime curves are drawn (at most `k`): the largest stopped runs that found
+/// an incumbent (the curves are relative to it), then the slowest proven runs.
+fn plotted_runs(runs: &[Run], k: usize) -> Vec<&Run> {
+    let mut out: Vec<&Run> = stopped_runs(runs, runs.len())
+        .into_iter()
+        .filter(|r| r.objective.is_some())
+        .take(k.saturating_sub(1).max(1))
+        .collect();
+    let mut proven: Vec<&Run> = runs.iter().filter(|r| r.proven).collect();
+    proven.sort_by(|a, b| b.wall_s.total_cmp(&a.wall_s));
+    let room = k.saturating_sub(out.len());
+    out.extend(proven.into_iter().take(room));
+    out
 }
 
 /// Gaps of the incumbent and of the bound against the final incumbent `f` (the planners
 /// minimise): `(incumbent - f) / |f|` and `(f - bound) / |f|` at each trace point.
 fn trace_gaps(trace: &[Progress], f: f64) -> Vec<(f64, Option<f64>, Option<f64>)> {
+    if !f.is_finite() {
+        return Vec::new();
+    }
     let scale = f.abs().max(1e-10);
     trace
         .iter()
@@ -343,30 +366,31 @@ fn trace_gaps(trace: &[Progress], f: f64) -> Vec<(f64, Option<f64>, Option<f64>)
 const ANYTIME_HEADERS: [&str; 7] = [
     "instance",
     "binaries",
-    "first incumbent s",
-    "incumbent within 1e-3 s",
-    "final gap",
+    "first incumbent at s",
+    "gap <= 1e-2 at s",
+    "gap at the limit",
     "nodes",
-    "status",
+    "CPU s in the limit",
 ];
 
 fn anytime_cells(r: &Run) -> Vec<String> {
     let f = r.objective.unwrap_or(f64::NAN);
     let gaps = trace_gaps(&r.trace, f);
     let first = gaps.iter().find(|g| g.1.is_some()).map(|g| g.0);
-    let close = gaps
+    let close = r
+        .trace
         .iter()
-        .find(|g| g.1.is_some_and(|x| x <= 1e-3))
-        .map(|g| g.0);
+        .find(|p| p.gap.is_some_and(|g| g <= 1e-2))
+        .map(|p| p.time_s);
     let s = |t: Option<f64>| t.map_or("n/a".into(), |t| format!("{t:.2}"));
     vec![
         format!("T={} J={} seed {}", r.horizon, r.vehicles, r.seed),
         r.binaries.to_string(),
         s(first),
         s(close),
-        r.gap.map_or("n/a".into(), |g| format!("{g:.1e}")),
+        r.gap.map_or("no incumbent".into(), |g| format!("{g:.1e}")),
         r.nodes.to_string(),
-        r.status.clone(),
+        format!("{:.2}", r.cpu_s),
     ]
 }
 
@@ -374,6 +398,7 @@ fn time_svg(cells: &[Cell], vehicles: &[u64], limit: f64, method: Method) -> Str
     let finite: Vec<f64> = cells.iter().filter_map(Cell::median_time).collect();
     let lo = finite.iter().fold(limit, |a, &b| a.min(b)).log10().floor() as i32;
     let hi = limit.log10().ceil() as i32;
+    let lo = lo.min(hi - 2);
     let ticks = decade_ticks(lo, hi);
     let (ylo, yhi) = (f64::from(lo), f64::from(hi));
     let horizons: Vec<usize> = {
@@ -400,7 +425,10 @@ fn time_svg(cells: &[Cell], vehicles: &[u64], limit: f64, method: Method) -> Str
                 open: mine
                     .iter()
                     .filter(|c| c.median_time().is_none())
-                    .map(|c| Vector2::new(c.horizon as f64, limit.log10()))
+                    .map(|c| {
+                        let dx = (k as f64 - (vehicles.len() as f64 - 1.0) / 2.0) * 0.25;
+                        Vector2::new(c.horizon as f64 + dx, yhi)
+                    })
                     .collect(),
                 colour: COLOURS[k % COLOURS.len()],
                 width: 2.0,
@@ -414,7 +442,7 @@ fn time_svg(cells: &[Cell], vehicles: &[u64], limit: f64, method: Method) -> Str
         .collect();
     log_chart(
         &format!(
-            "{} to proven optimality (gap 1e-6), median over seeds; open: > {limit} s",
+            "{}: median CPU time to gap 1e-6 (open: {limit} s limit hit)",
             method.paper_name()
         ),
         ("horizon T (steps of 0.5 s)", "CPU time (log scale)"),
