@@ -344,9 +344,12 @@ fn plotted_runs(runs: &[Run], k: usize) -> Vec<&Run> {
     out
 }
 
+/// A trace point: wall seconds, incumbent gap, bound gap.
+type GapPoint = (f64, Option<f64>, Option<f64>);
+
 /// Gaps of the incumbent and of the bound against the final incumbent `f` (the planners
 /// minimise): `(incumbent - f) / |f|` and `(f - bound) / |f|` at each trace point.
-fn trace_gaps(trace: &[Progress], f: f64) -> Vec<(f64, Option<f64>, Option<f64>)> {
+fn trace_gaps(trace: &[Progress], f: f64) -> Vec<GapPoint> {
     if !f.is_finite() {
         return Vec::new();
     }
@@ -467,7 +470,7 @@ fn anytime_svg(runs: &[&Run], limit: f64, method: Method) -> String {
         let f = r.objective.unwrap_or(f64::NAN);
         let gaps = trace_gaps(&r.trace, f);
         // Piecewise constant between trace points.
-        let steps = |pick: fn(&(f64, Option<f64>, Option<f64>)) -> Option<f64>| {
+        let steps = |pick: fn(&GapPoint) -> Option<f64>| {
             let mut pts: Vec<Vector2<f64>> = Vec::new();
             for g in &gaps {
                 if let Some(v) = pick(g) {

@@ -50,7 +50,7 @@ fn cpu_clock(id: i32) -> Option<f64> {
     // SAFETY: `ts` is a valid, writable timespec of the platform's layout (64-bit time_t and
     // long on 64-bit Linux); clock_gettime writes only it.
     let rc = unsafe { clock_gettime(id, &mut ts) };
-    (rc == 0).then(|| ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
+    (rc == 0).then_some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
 }
 
 #[cfg(not(all(target_os = "linux", target_pointer_width = "64")))]
