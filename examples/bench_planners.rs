@@ -59,6 +59,10 @@ struct Args {
     /// Include the scenario planner (Ahn et al.).
     #[arg(long)]
     scenario: bool,
+    /// Branch-and-bound threads (1: the single-thread figures; `riskcone plan` uses all
+    /// cores, at most 4). With more than one, compare the wall-clock table.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
     /// Write every figure to this JSON file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -156,6 +160,7 @@ fn machine_note() -> String {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
+    bench_util::set_threads(args.threads);
     let seeds = bench_util::parse_list(&args.synthetic)?;
     let mut methods = vec![Method::Mta, Method::Mra, Method::Cvar, Method::Cvarr];
     if args.scenario {
@@ -326,8 +331,9 @@ fn compare(
         files.push(file);
     }
     println!(
-        "\n## riskcone vs CPLEX and SCIP on the identical programs (CBF in {}), one thread, \
-         relative gap {:.0e}; CPLEX and SCIP: median of {repeat} solves each\n",
+        "\n## riskcone ({} thread(s)) vs CPLEX and SCIP (one thread) on the identical programs \
+         (CBF in {}), relative gap {:.0e}; CPLEX and SCIP: median of {repeat} solves each\n",
+        bench_util::threads(),
         dir.display(),
         bench_util::REL_GAP
     );

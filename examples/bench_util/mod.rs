@@ -18,6 +18,7 @@ use riskcone::planners::{self, Method, PlanResult, Planner, PlannerError, Planne
 use riskcone::plot::svg::{Canvas, Style};
 use riskcone::prelude::VecExpr;
 use riskcone::scene::Scene;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The relative gap of every "proven optimal" figure (issue #7).
 pub const REL_GAP: f64 = 1e-6;
@@ -250,13 +251,37 @@ pub fn summary_of(t: &[Timing], field: fn(&Timing) -> f64) -> Option<Summary> {
     summarize(&t.iter().map(field).collect::<Vec<_>>())
 }
 
-/// The options of the branch-and-bound figures: relative gap [`REL_GAP`], one thread.
+/// Threads of the branch-and-bound figures ([`set_threads`]; 1 unless changed).
+static THREADS: AtomicUsize = AtomicUsize::new(1);
+
+/// Let branch and bound search on `threads` threads in every later measurement (its CPU
+/// time is then the process's, summed over the threads, and wall clock is the figure).
+pub fn set_threads(threads: usize) {
+    THREADS.store(threads.max(1), Ordering::Relaxed);
+}
+
+/// The threads set by [`set_threads`].
+pub fn threads() -> usize {
+    THREADS.load(Ordering::Relaxed)
+}
+
+/// The options of the branch-and-bound figures: relative gap [`REL_GAP`], [`threads`].
 pub fn bnb_options(time_limit: Option<f64>) -> SolveOptions {
     SolveOptions {
         rel_gap: REL_GAP,
         time_limit,
-        threads: 1,
+        threads: threads(),
         ..SolveOptions::default()
+    }
+}
+
+/// [`timed`] for a branch-and-bound solve: the process's CPU time when it runs on several
+/// threads.
+pub fn timed_bnb<T>(f: impl FnOnce() -> T) -> (T, Timing) {
+    if threads() > 1 {
+        timed_process(f)
+    } else {
+        timed(f)
     }
 }
 
@@ -301,7 +326,7 @@ pub fn measure_planner(
         let (root, t) = timed(|| Clarabel.solve(&planner.program, &relaxed));
         let root = root?;
         roots.push(t);
-        let (plan, t) = timed(|| planners::solve(&planner, &bnb, &bnb_options(None)));
+        let (plan, t) = timed_bnb(|| planners::solve(&planner, &bnb, &bnb_options(None)));
         solves.push(t);
         last = Some((planner, root.objective, plan?));
     }
@@ -612,7 +637,7 @@ pub fn solve_traced(
     program: &ConeProgram,
     time_limit: Option<f64>,
 ) -> Result<(riskcone::backends::Solution, Timing), riskcone::backends::SolverError> {
-    let (sol, t) = timed(|| BranchAndBound::new().solve(program, &bnb_options(time_limit)));
+    let (sol, t) = timed_bnb(|| BranchAndBound::new().solve(program, &bnb_options(time_limit)));
     Ok((sol?, t))
 }
 

@@ -82,6 +82,10 @@ fn node_settings(options: &SolveOptions) -> Result<DefaultSettings<f64>, SolverE
     settings.verbose = false;
     settings.time_limit = f64::INFINITY;
     settings.max_threads = 1;
+    // One refinement step per KKT solve: on scene 1 the node solves take 8 % fewer
+    // instructions (callgrind) with the same optima; none at all saves 30 % but lost the 1e-6
+    // agreement with enumeration in backends/tests/bnb_vs_enumerate.rs.
+    settings.iterative_refinement_max_iter = 1;
     Ok(settings)
 }
 
