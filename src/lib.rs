@@ -21,6 +21,7 @@
 pub struct ReadmeDoctests;
 
 pub mod cli;
+pub mod mpc;
 pub mod planners;
 pub mod plot;
 pub mod scene;

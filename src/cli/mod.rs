@@ -1,6 +1,7 @@
 //! The subcommands of the `riskcone` command-line tool, one file each.
 
 pub mod bounds;
+pub mod mpc;
 pub mod plan;
 pub mod scene;
 pub mod solve;
@@ -30,6 +31,8 @@ pub enum Command {
     Table(table::TableArgs),
     /// Write a built-in synthetic intersection scene.
     Scene(scene::SceneArgs),
+    /// Receding-horizon planning: re-plan every step, warm-started, apply the first input.
+    Mpc(mpc::MpcArgs),
 }
 
 /// Run a parsed command line. Errors are printed by `main` with a non-zero exit.
@@ -40,5 +43,6 @@ pub fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         Command::Plan(args) => plan::run(&args),
         Command::Table(args) => table::run(&args),
         Command::Scene(args) => scene::run(&args),
+        Command::Mpc(args) => mpc::run(&args),
     }
 }

@@ -29,6 +29,23 @@ pub fn limits(cl: &CoupledLimits) -> [(DMatrix<f64>, DVector<f64>); 2] {
 /// Errors: dynamics that are not 4 states by 2 inputs (the planners read positions and
 /// velocities by index), a model error.
 pub fn add_ego(model: &mut Model, scene: &Scene) -> Result<Trajectory, PlannerError> {
+    add_ego_from(model, scene, &initial_state(scene))
+}
+
+/// The scene's initial ego state `(0, 0, v0, 0)` in the ego frame.
+pub fn initial_state(scene: &Scene) -> [f64; 4] {
+    [0.0, 0.0, scene.ego.v0, 0.0]
+}
+
+/// [`add_ego`] from the ego-frame state `x0 = (px, py, vx, vy)` instead of the scene's start
+/// (for receding-horizon planning, where the ego has moved on).
+///
+/// Errors: as [`add_ego`], and a non-finite `x0`.
+pub fn add_ego_from(
+    model: &mut Model,
+    scene: &Scene,
+    x0: &[f64; 4],
+) -> Result<Trajectory, PlannerError> {
     let d = &scene.dynamics;
     if d.a.len() != 4 || d.b.len() != 4 || d.b.iter().any(|r| r.len() != 2) {
         return Err(PlannerError::Dynamics(format!(
@@ -42,7 +59,7 @@ pub fn add_ego(model: &mut Model, scene: &Scene) -> Result<Trajectory, PlannerEr
     let a = DMatrix::from_fn(4, 4, |r, c| d.a[r][c]);
     let b = DMatrix::from_fn(4, 2, |r, c| d.b[r][c]);
     let dynamics = Dynamics::lti(a, b)?;
-    let x0 = DVector::from_row_slice(&[0.0, 0.0, scene.ego.v0, 0.0]);
+    let x0 = DVector::from_row_slice(x0);
     let traj = model.add_dynamics("x", "u", &dynamics, &x0, scene.horizon)?;
     let [(hv, hvb), (hu, hub)] = limits(&scene.coupled_limits);
     for t in 1..=scene.horizon {

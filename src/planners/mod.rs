@@ -273,10 +273,21 @@ pub fn build(
     method: Method,
     options: &PlannerOptions,
 ) -> Result<Planner, PlannerError> {
+    build_from(scene, method, options, &ego::initial_state(scene))
+}
+
+/// [`build`] with the ego starting at the ego-frame state `x0 = (px, py, vx, vy)` instead of
+/// `(0, 0, v0, 0)` (receding-horizon planning); the ego frame stays the scene's.
+pub fn build_from(
+    scene: &Scene,
+    method: Method,
+    options: &PlannerOptions,
+    x0: &[f64; 4],
+) -> Result<Planner, PlannerError> {
     let start = Instant::now();
     scene.validate()?;
     let mut model = Model::new();
-    let trajectory = ego::add_ego(&mut model, scene)?;
+    let trajectory = ego::add_ego_from(&mut model, scene, x0)?;
     let frame_kind = options.resolved_frame(method);
     let frame = q_frame(scene, frame_kind);
     let ego_frame = scene.ego_frame();

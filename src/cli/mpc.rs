@@ -1,0 +1,228 @@
+//! `riskcone mpc`: receding-horizon planning on a synthetic world or a recorded scene, with
+//! warm-started re-solves (and, with `--cold`, the same programs solved cold to compare).
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::mpc::{
+    mpc_svg, run as run_mpc, MpcOptions, MpcReport, PredictionSource, RecordedSource,
+    SyntheticSource,
+};
+use crate::planners::{default_solve_options, Method, PlannerOptions};
+use crate::scene::synthetic::SyntheticOptions;
+use crate::scene::Scene;
+
+/// Arguments of `riskcone mpc`.
+#[derive(Debug, Args)]
+pub struct MpcArgs {
+    /// A recorded scene (e.g. the paper's scene 1): predictions as given, shifted in time with
+    /// a shrinking horizon, the executed path checked against its ground truth. Default: a
+    /// synthetic world that issues fresh predictions every step.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Seed of the synthetic world.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Other vehicles of the synthetic world (2 to 6).
+    #[arg(long, default_value_t = 3)]
+    pub vehicles: usize,
+    /// Steps to run (a recorded scene allows at most its horizon).
+    #[arg(long, default_value_t = 10)]
+    pub steps: usize,
+    /// The planner.
+    #[arg(long, value_enum, default_value = "mta")]
+    pub method: Method,
+    /// Relative optimality gap of branch and bound.
+    #[arg(long, default_value_t = 1e-6)]
+    pub gap: f64,
+    /// Time limit per solve in seconds.
+    #[arg(long)]
+    pub time_limit: Option<f64>,
+    /// Also solve every step's program cold (no warm start) and report both.
+    #[arg(long)]
+    pub cold: bool,
+    /// Print the report as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Write a picture of the run.
+    #[arg(long)]
+    pub svg: Option<PathBuf>,
+}
+
+/// Run the loop and report.
+pub fn run(args: &MpcArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let source: Box<dyn PredictionSource> = match &args.scene {
+        Some(path) => Box::new(RecordedSource::new(
+            Scene::load(path)?,
+            path.display().to_string(),
+        )?),
+        None => Box::new(SyntheticSource::new(
+            args.seed,
+            &SyntheticOptions {
+                vehicles: args.vehicles,
+                ..SyntheticOptions::default()
+            },
+        )?),
+    };
+    let mut steps = args.steps;
+    if let Some(max) = source.max_steps() {
+        if steps > max {
+            eprintln!(
+                "note: the scene's predictions end at step {max}; running {max} steps, not \
+                 {steps}"
+            );
+            steps = max;
+        }
+    }
+    let mut solve = default_solve_options(args.gap, args.time_limit);
+    solve.threads = 1;
+    let options = MpcOptions {
+        method: args.method,
+        planner: PlannerOptions::default(),
+        solve,
+        cold: args.cold,
+        risk_seed: 0,
+    };
+    let report = run_mpc(&*source, &options, steps)?;
+    if let Some(path) = &args.svg {
+        std::fs::write(path, mpc_svg(&report, source.base()))?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print_text(&report);
+    }
+    Ok(())
+}
+
+fn ms(s: f64) -> String {
+    format!("{:.1}", 1e3 * s)
+}
+
+/// The per-step table and the summary.
+pub fn print_text(r: &MpcReport) {
+    println!("{} receding horizon on {}", r.method, r.source);
+    println!(
+        "{:>4} {:>26} {:>3} {:>9} {:>10} {:>11} {:>15} {:>9} {:>8} {:>8}",
+        "step",
+        "state px py vx vy",
+        "T",
+        "status",
+        "cost",
+        "nodes w/c",
+        "solve ms w/c",
+        "warm viol",
+        "risk",
+        "risk tru"
+    );
+    for s in &r.steps {
+        let st = s.state;
+        let cold = s.cold.as_ref();
+        let cost = s.warm.cost.map_or("-".to_string(), |c| format!("{c:.4}"));
+        let nodes = format!(
+            "{}/{}",
+            s.warm.nodes,
+            cold.map_or("-".to_string(), |c| c.nodes.to_string())
+        );
+        let time = format!(
+            "{}/{}",
+            ms(s.warm.solve_time_s),
+            cold.map_or("-".to_string(), |c| ms(c.solve_time_s))
+        );
+        let viol = s
+            .warm_start
+            .as_ref()
+            .map_or("-".to_string(), |w| format!("{:.1e}", w.max_violation));
+        let risk = s
+            .risk
+            .as_ref()
+            .map_or("-".to_string(), |k| format!("{:.4}", k.predicted));
+        let risk_true = s
+            .risk
+            .as_ref()
+            .and_then(|k| k.true_mode)
+            .map_or("-".to_string(), |v| format!("{v:.4}"));
+        println!(
+            "{:>4} {:>26} {:>3} {:>9} {:>10} {:>11} {:>15} {:>9} {:>8} {:>8}{}",
+            s.step,
+            format!("{:.2} {:.2} {:.2} {:.2}", st[0], st[1], st[2], st[3]),
+            s.horizon,
+            s.warm.status,
+            cost,
+            nodes,
+            time,
+            viol,
+            risk,
+            risk_true,
+            if s.fallback { "  (fallback input)" } else { "" }
+        );
+    }
+    let w = &r.summary.warm;
+    println!(
+        "warm: solve median {} ms, max {} ms, total {} ms; nodes median {}, max {}",
+        ms(w.median_s),
+        ms(w.max_s),
+        ms(w.total_s),
+        w.median_nodes,
+        w.max_nodes
+    );
+    if let Some(c) = &r.summary.cold {
+        println!(
+            "cold: solve median {} ms, max {} ms, total {} ms; nodes median {}, max {}",
+            ms(c.median_s),
+            ms(c.max_s),
+            ms(c.total_s),
+            c.median_nodes,
+            c.max_nodes
+        );
+    }
+    if let (Some(w), Some(c)) = (&r.summary.warm_resolves, &r.summary.cold_resolves) {
+        println!(
+            "re-solves (steps 1..): warm median {} ms vs cold {} ms ({:.2}x), total {} vs {} ms",
+            ms(w.median_s),
+            ms(c.median_s),
+            c.median_s / w.median_s,
+            ms(w.total_s),
+            ms(c.total_s)
+        );
+        if !r.summary.cost_mismatches.is_empty() {
+            println!(
+                "warm and cold costs differ beyond the gap at steps {:?}",
+                r.summary.cost_mismatches
+            );
+        }
+    }
+    if let Some(m) = r.summary.max_risk_predicted {
+        println!(
+            "risk taken (joint collision probability, true footprints): max {m:.4} against \
+             the predictions{} (eps = {})",
+            r.summary
+                .max_risk_true_mode
+                .map_or(String::new(), |t| format!(
+                    ", {t:.4} against the true modes"
+                )),
+            r.epsilon
+        );
+    }
+    if r.summary.fallbacks > 0 {
+        println!(
+            "steps without a plan (fallback input): {}",
+            r.summary.fallbacks
+        );
+    }
+    let t = &r.truth;
+    println!(
+        "collision with the true vehicles: {} (checked at steps {:?}{})",
+        if r.summary.collision { "YES" } else { "no" },
+        t.checked_steps,
+        t.min_centre_distance_m
+            .map_or(String::new(), |d| format!(", closest centres {d:.2} m"))
+    );
+    for (j, k) in &t.collisions {
+        println!("  collision with vehicle {j} at step {k}");
+    }
+    for n in &t.notes {
+        println!("  {n}");
+    }
+}
