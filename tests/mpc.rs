@@ -64,9 +64,9 @@ fn common_checks(r: &MpcReport, steps: usize, gap: f64) {
             vx + 0.5 * ux,
             vy + 0.5 * uy,
         ];
-        for i in 0..4 {
+        for (i, e) in expected.iter().enumerate() {
             assert!(
-                (r.executed_states[k + 1][i] - expected[i]).abs() < 1e-12,
+                (r.executed_states[k + 1][i] - e).abs() < 1e-12,
                 "step {k} state {i}"
             );
         }

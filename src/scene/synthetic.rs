@@ -1043,4 +1043,93 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn world_is_deterministic_and_keeps_the_generator() {
+        let opts = SyntheticOptions::default();
+        let w = SyntheticWorld::new(2, &opts).unwrap();
+        assert_eq!(w.template(), &generate(2, &opts).unwrap());
+        let again = SyntheticWorld::new(2, &opts).unwrap();
+        assert_eq!(w.predict(3).unwrap(), again.predict(3).unwrap());
+        assert_ne!(w.predict(3).unwrap(), w.predict(4).unwrap());
+        assert_eq!(w.truth(7), again.truth(7));
+        let p = w.predict(3).unwrap();
+        assert_eq!(p.scene.horizon, 8);
+        for (j, o) in p.scene.obstacles.iter().enumerate() {
+            assert_eq!(o.modes.iter().map(|m| m.samples).sum::<usize>(), 600);
+            assert_eq!(o.modes.len(), p.mode_ids[j].len());
+            assert_eq!(o.ground_truth.len(), 8);
+            // The recorded future is the truth of steps 4..=11.
+            let t = w.truth(4)[j];
+            assert!((o.ground_truth[0][0] - t.x).abs() < 1e-9);
+        }
+        let true_only = w.predict_true_mode(3).unwrap();
+        assert!(true_only.scene.obstacles.iter().all(|o| o.modes.len() == 1));
+        assert_eq!(
+            true_only.mode_ids,
+            w.true_modes().iter().map(|&k| vec![k]).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn world_truth_moves_at_the_vehicles_speed_and_predictions_follow_it() {
+        // The path model's nominal speeds: oncoming 5.5 m/s, crossing 6 m/s, overtaking 7 m/s,
+        // each times U(0.92, 1.08) and (1 + N(0, 0.04)), plus an acceleration N(0, 0.12): over
+        // the first 0.5 s a vehicle moves between 2.2 and 4.2 m.
+        for seed in 0..4 {
+            let w = SyntheticWorld::new(seed, &SyntheticOptions::default()).unwrap();
+            let (a, b) = (w.truth(0), w.truth(1));
+            for j in 0..3 {
+                let d = (b[j].position() - a[j].position()).norm();
+                assert!((2.2..4.2).contains(&d), "seed {seed} vehicle {j}: {d}");
+            }
+            // One step after a prediction, the true mode's samples are centred on the truth
+            // (speed spread 4 % of about 6 m/s over 0.5 s, jitter 0.04 m: well under 0.5 m).
+            for k in [0, 5] {
+                let p = w.predict_true_mode(k).unwrap();
+                let truth = w.truth(k + 1);
+                for (j, t) in truth.iter().enumerate() {
+                    let poses = p.scene.poses(j, 0, 1).unwrap();
+                    let n = poses.len() as f64;
+                    let mean = poses.iter().map(|q| q.position()).sum::<Vector2<f64>>() / n;
+                    let off = (mean - t.position()).norm();
+                    assert!(off < 0.5, "seed {seed} step {k} vehicle {j}: {off}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn modes_the_vehicle_has_left_are_dropped() {
+        // Find vehicles whose true manoeuvre is a turn; once the truth is more than
+        // MODE_CONSISTENCY_M + 1 m from the straight line through the start along the initial
+        // heading (computed here from the poses), the straight mode is no longer predicted.
+        let mut seen = 0;
+        for seed in 0..6 {
+            let w = SyntheticWorld::new(seed, &SyntheticOptions::default()).unwrap();
+            let start = w.truth(0);
+            for (j, &mode) in w.true_modes().iter().enumerate() {
+                if mode == 0 {
+                    continue;
+                }
+                assert_eq!(w.predict(0).unwrap().mode_ids[j][0], 0);
+                let h = Vector2::new(start[j].yaw.cos(), start[j].yaw.sin());
+                for k in 1..24 {
+                    let p = w.truth(k)[j].position() - start[j].position();
+                    let off_line = (p.x * h.y - p.y * h.x).abs();
+                    if off_line > MODE_CONSISTENCY_M + 1.0 {
+                        let ids = &w.predict(k).unwrap().mode_ids[j];
+                        assert!(
+                            !ids.contains(&0),
+                            "seed {seed} vehicle {j} step {k}: {ids:?}"
+                        );
+                        assert!(ids.contains(&mode), "seed {seed} vehicle {j} step {k}");
+                        seen += 1;
+                        break;
+                    }
+                }
+            }
+        }
+        assert!(seen >= 3, "only {seen} turning vehicles checked");
+    }
 }
