@@ -94,7 +94,17 @@ pub fn mpc_svg(report: &MpcReport, base: &Scene) -> String {
         Style::stroke("#aaaaaa", 2.0),
     ));
     let ego = base.ego_rectangle();
-    let executed = along(&report.executed_world, base.ego.yaw0);
+    // The ego's footprint as the truth check saw it: heading along the velocity.
+    let mut yaw = base.ego.yaw0;
+    let executed: Vec<Pose> = report
+        .executed_states
+        .iter()
+        .map(|s| {
+            let p = super::ego_pose(base, s, yaw);
+            yaw = p.yaw;
+            p
+        })
+        .collect();
     for p in &executed {
         canvas.polygon(&ego.corners(p), &Style::outline("#d62728", 1.0, 0.15));
     }
