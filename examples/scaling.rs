@@ -240,6 +240,8 @@ struct Cell {
     cpu: Vec<f64>,
     gaps: Vec<f64>,
     compile: Vec<f64>,
+    /// Runs proven infeasible (no plan exists: the scene leaves no room at this horizon).
+    infeasible: usize,
 }
 
 fn cells(runs: &[Run], horizons: &[u64], vehicles: &[u64]) -> Vec<Cell> {
@@ -261,10 +263,11 @@ fn cells(runs: &[Run], horizons: &[u64], vehicles: &[u64]) -> Vec<Cell> {
                 cpu: rs.iter().map(|r| r.cpu_s).collect(),
                 gaps: rs
                     .iter()
-                    .filter(|r| !r.proven)
+                    .filter(|r| !r.proven && r.status != "infeasible")
                     .map(|r| r.gap.unwrap_or(f64::INFINITY))
                     .collect(),
                 compile: rs.iter().map(|r| r.compile_s).collect(),
+                infeasible: rs.iter().filter(|r| r.status == "infeasible").count(),
             });
         }
     }
@@ -285,6 +288,7 @@ impl Cell {
     fn cells(&self, limit: f64) -> Vec<String> {
         let time = match self.median_time() {
             Some(t) => format!("{} ms", ms(t)),
+            None if self.gaps.is_empty() => "infeasible".to_string(),
             None => {
                 let gap =
                     summarize(&self.gaps).map_or("n/a".into(), |s| format!("{:.1e}", s.median));
@@ -303,9 +307,14 @@ impl Cell {
             med_usize(&self.nodes.iter().map(|&n| n as usize).collect::<Vec<_>>()),
             time,
             format!(
-                "{}/{}",
+                "{}/{}{}",
                 self.times.iter().filter(|t| t.is_some()).count(),
-                self.times.len()
+                self.times.len(),
+                if self.infeasible > 0 {
+                    format!(" (+{} infeasible)", self.infeasible)
+                } else {
+                    String::new()
+                }
             ),
             summarize(&self.compile).map_or("n/a".into(), |s| ms(s.median)),
             format!(
@@ -391,7 +400,11 @@ fn anytime_cells(r: &Run) -> Vec<String> {
         r.binaries.to_string(),
         s(first),
         s(close),
-        r.gap.map_or("no incumbent".into(), |g| format!("{g:.1e}")),
+        if r.status == "infeasible" {
+            "proven infeasible".into()
+        } else {
+            r.gap.map_or("no incumbent".into(), |g| format!("{g:.1e}"))
+        },
         r.nodes.to_string(),
         format!("{:.2}", r.cpu_s),
     ]
