@@ -1,11 +1,14 @@
 //! `riskcone plan`: build and solve one planner of Table I on a scene.
 
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 use riskcone_dsl::planning::FaceConvention;
 use riskcone_dsl::risk::MeanBound;
 
+use crate::planners::allocation::{iterative_allocation, IraOptions, IraResult};
+use crate::planners::diagnose::{diagnose_planner, DiagnoseOptions, Diagnosis};
 use crate::planners::{
     build, default_solve_options, default_solver, solve, Method, PlanResult, PlannerOptions, QFrame,
 };
@@ -49,6 +52,17 @@ impl From<FacesArg> for FaceConvention {
     }
 }
 
+/// How the joint risk is split over (obstacle, step, mode), as the command line spells it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
+pub enum AllocationArg {
+    /// The paper's `eps / (T J)` for every obstacle and step.
+    #[default]
+    Uniform,
+    /// Iterative risk allocation (Ono and Williams): move risk from slack rows to active ones,
+    /// re-solve, until the cost stops improving.
+    Iterative,
+}
+
 /// Arguments of `riskcone plan`.
 #[derive(Debug, Args)]
 pub struct PlanArgs {
@@ -89,6 +103,16 @@ pub struct PlanArgs {
     /// Write a picture of the scene and the plan.
     #[arg(long)]
     pub svg: Option<PathBuf>,
+    /// Split of the joint risk over obstacles, steps and modes.
+    #[arg(long, value_enum, default_value = "uniform")]
+    pub allocation: AllocationArg,
+    /// Most re-solves of the iterative allocation.
+    #[arg(long, default_value_t = 10)]
+    pub ira_iterations: usize,
+    /// When the plan is infeasible, say why: the (obstacle, mode, step) rows lacking room and
+    /// the smallest eps that would make it feasible.
+    #[arg(long)]
+    pub explain: bool,
 }
 
 /// The scene at `path`, or the built-in synthetic scene (seed 0).
@@ -112,29 +136,158 @@ pub fn options(args: &PlanArgs) -> PlannerOptions {
 
 /// Build, solve and report.
 pub fn run(args: &PlanArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let start = Instant::now();
     let scene = load_scene(args.scene.as_deref())?;
-    let planner = build(&scene, args.method, &options(args))?;
+    let options = options(args);
+    let solve_options = default_solve_options(args.gap, args.time_limit);
+    let planner = build(&scene, args.method, &options)?;
     if args.inspect {
         println!("{}", planner.program);
     }
     if let Some(path) = &args.cbf {
         write_cbf(&planner.program, path)?;
     }
-    let result = solve(
-        &planner,
-        &*default_solver(),
-        &default_solve_options(args.gap, args.time_limit),
-    )?;
+    let (result, ira) = match args.allocation {
+        AllocationArg::Uniform => (solve(&planner, &*default_solver(), &solve_options)?, None),
+        AllocationArg::Iterative => {
+            // The uniform allocation is the first iterate.
+            let r = iterative_allocation(
+                &scene,
+                args.method,
+                &options,
+                &IraOptions {
+                    max_iterations: args.ira_iterations,
+                    solve: solve_options.clone(),
+                    ..IraOptions::default()
+                },
+            )?;
+            (r.best.clone(), Some(r))
+        }
+    };
+    let diagnosis = if args.explain {
+        let opts = DiagnoseOptions {
+            solve: solve_options.clone(),
+            ..DiagnoseOptions::default()
+        };
+        Some(diagnose_planner(&scene, &planner, &result, &opts, start)?)
+    } else {
+        None
+    };
     if let Some(path) = &args.svg {
         let svg = crate::plot::scene_svg(&scene, &[(label(&result), &result)]);
         std::fs::write(path, svg)?;
     }
     if args.json {
-        println!("{}", serde_json::to_string(&result)?);
+        let mut v = serde_json::to_value(&result)?;
+        if let Some(obj) = v.as_object_mut() {
+            if let Some(r) = &ira {
+                obj.insert("allocation".into(), allocation_json(r));
+            }
+            if let Some(d) = &diagnosis {
+                obj.insert("diagnosis".into(), serde_json::to_value(d)?);
+            }
+        }
+        println!("{}", serde_json::to_string(&v)?);
     } else {
         print_text(&result);
+        if let Some(r) = &ira {
+            print_allocation(r);
+        }
+        if let Some(d) = &diagnosis {
+            print_diagnosis(d);
+        }
     }
     Ok(())
+}
+
+/// The `allocation` member of `plan --json`: costs, times and iterations (allocations left
+/// out, they are `T J K` numbers per iteration; the API has them).
+fn allocation_json(r: &IraResult) -> serde_json::Value {
+    let iterations: Vec<serde_json::Value> = r
+        .iterations
+        .iter()
+        .map(|it| {
+            serde_json::json!({
+                "iteration": it.iteration,
+                "status": it.status,
+                "cost": it.cost,
+                "solve_time_s": it.solve_time_s,
+                "compile_time_s": it.compile_time_s,
+                "active": it.active,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "mode": "iterative",
+        "eps": r.eps,
+        "uniform_cost": r.uniform.cost,
+        "uniform_solve_time_s": r.uniform.solve_time_s,
+        "cost": r.best.cost,
+        "best_iteration": r.best_iteration,
+        "resolves": r.iterations.len() - 1,
+        "stop": r.stop,
+        "total_time_s": r.total_time_s,
+        "iterations": iterations,
+    })
+}
+
+fn print_allocation(r: &IraResult) {
+    let cost = |c: Option<f64>| c.map_or("-".to_string(), |c| format!("{c:.6}"));
+    println!("allocation      iterative (IRA)");
+    println!(
+        "uniform cost    {}  ({:.3} s solve)",
+        cost(r.uniform.cost),
+        r.uniform.solve_time_s
+    );
+    println!(
+        "final cost      {}  (iteration {})",
+        cost(r.best.cost),
+        r.best_iteration
+    );
+    println!(
+        "iterations      {} re-solves; stop: {}",
+        r.iterations.len() - 1,
+        r.stop
+    );
+    println!("allocation time {:.3} s in total", r.total_time_s);
+    for it in &r.iterations {
+        println!(
+            "  iter {:>2}  {:<10} cost {:>12}  solve {:.3} s  active {}",
+            it.iteration,
+            it.status,
+            cost(it.cost),
+            it.solve_time_s,
+            it.active
+        );
+    }
+}
+
+fn print_diagnosis(d: &Diagnosis) {
+    if d.feasible {
+        println!("explain         feasible at eps = {}: nothing to explain", d.eps);
+        return;
+    }
+    println!("explain         infeasible at eps = {}", d.eps);
+    if let Some(room) = &d.room {
+        match room.total_m {
+            Some(t) => println!(
+                "room missing    {t:.4} m in total (elastic solve: {}, {:.3} s)",
+                room.status, room.solve_time_s
+            ),
+            None => println!("room missing    unknown (elastic solve: {})", room.status),
+        }
+        if !d.blocking.is_empty() {
+            println!("  obstacle  mode  step  face  room (m)");
+            for b in &d.blocking {
+                let face = b.face.map_or("-".to_string(), |f| f.to_string());
+                println!(
+                    "  {:>8}  {:>4}  {:>4}  {:>4}  {:.4}",
+                    b.obstacle, b.mode, b.step, face, b.room_m
+                );
+            }
+        }
+    }
+    println!("smallest eps    {}", d.eps_verdict);
 }
 
 /// `MRA (unimodal, nd)` and the like.

@@ -9,7 +9,11 @@
 //! - [`obstacles`]: per (obstacle, step) the uncertain polytope of face coefficients, estimated
 //!   from the sampled poses (chance and CVaR planners) or the scenario box (Ahn et al.);
 //! - [`solve`](mod@solve): solve and read the plan back in world coordinates;
-//! - [`montecarlo`]: VRate, penetration depth, collision probability.
+//! - [`montecarlo`]: VRate, penetration depth, collision probability;
+//! - [`allocation`]: iterative risk allocation over steps, obstacles and modes (beyond the
+//!   paper's uniform split), on top of [`build_with_allocation`];
+//! - [`diagnose`]: why a planner is infeasible (blocking obstacle, mode and step, the room
+//!   missing, the smallest eps that would do).
 //!
 //! ```no_run
 //! use riskcone::planners::{build, solve, default_solver, Method, PlannerOptions};
@@ -20,6 +24,8 @@
 //! println!("{} cost {:?}", result.method, result.cost);
 //! ```
 
+pub mod allocation;
+pub mod diagnose;
 pub mod ego;
 pub mod montecarlo;
 pub mod obstacles;
@@ -66,6 +72,10 @@ pub enum PlannerError {
     /// The scene's dynamics are not the planar double integrator the planners need.
     #[error("scene dynamics: {0}")]
     Dynamics(String),
+    /// A risk allocation or diagnosis request that does not apply (e.g. allocating the risk of
+    /// the scenario planner, which has none) or has bad settings.
+    #[error("allocation: {0}")]
+    Allocation(String),
 }
 
 /// The planners of Table I (SPEC.md section 4).
@@ -273,6 +283,43 @@ pub fn build(
     method: Method,
     options: &PlannerOptions,
 ) -> Result<Planner, PlannerError> {
+    build_with_allocation(scene, method, options, JointAllocation::Uniform)
+}
+
+/// [`build`] with the joint risk `eps = scene.risk.epsilon` split by `allocation` instead of
+/// uniformly. Events are ordered obstacle by obstacle, steps `1..=T` within an obstacle (event
+/// `e = j T + t - 1`), modes as in the scene (one mode when `unimodal`); a
+/// [`JointAllocation::PerEventMode`] must satisfy `sum_e sum_k pi_{e,k} eps_{e,k} = eps` with
+/// every `eps_{e,k}` in (0, 0.5) (checked by the model).
+///
+/// ```no_run
+/// use riskcone::planners::{build_with_allocation, Method, PlannerOptions};
+/// use riskcone::scene::synthetic;
+/// use riskcone_dsl::risk::JointAllocation;
+/// let scene = synthetic::generate(0, &Default::default()).unwrap();
+/// // Twice the risk to the first event, the rest shared by the others.
+/// let n = scene.obstacles.len() * scene.horizon;
+/// let eps = scene.risk.epsilon;
+/// let first = 2.0 * eps / (n as f64 + 1.0);
+/// let mut per_event = vec![(eps - first) / (n as f64 - 1.0); n];
+/// per_event[0] = first;
+/// let planner = build_with_allocation(
+///     &scene,
+///     Method::Mta,
+///     &PlannerOptions::default(),
+///     JointAllocation::PerEvent(per_event),
+/// )
+/// .unwrap();
+/// assert_eq!(planner.events, n);
+/// ```
+///
+/// Errors: those of [`build`], and an allocation of the wrong shape or sum.
+pub fn build_with_allocation(
+    scene: &Scene,
+    method: Method,
+    options: &PlannerOptions,
+    allocation: JointAllocation,
+) -> Result<Planner, PlannerError> {
     let start = Instant::now();
     scene.validate()?;
     let mut model = Model::new();
@@ -314,7 +361,7 @@ pub fn build(
         &format!("avoid ({})", method.paper_name()),
         events,
         eps,
-        JointAllocation::Uniform,
+        allocation,
         kind,
         moments,
         options

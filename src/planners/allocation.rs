@@ -1,0 +1,813 @@
+//! Iterative risk allocation (IRA, Ono and Williams 2008) over steps, obstacles and modes.
+//!
+//! The paper splits the joint risk uniformly, `eps_{e,k} = eps / (T J)` for every event `e`
+//! (obstacle, step) and mode `k`, and notes that optimising the split by branch and bound is too
+//! slow for online use. IRA is the cheap alternative: solve, then for every (event, mode)
+//! compute the risk the plan actually uses there ([`RiskInverse`]: the smallest `eps_{e,k}` at
+//! which the best face's risk row would still hold at the plan), shrink the allocations that are
+//! not used up toward what they use (`alpha eps + (1 - alpha) used`), give the freed risk to the
+//! active ones in proportion to what they hold ([`reallocate`]), re-solve with the previous plan
+//! as the incumbent, and stop when the cost improves by less than a tolerance.
+//!
+//! Every allocation handed to the model satisfies `sum_e sum_k pi_{e,k} eps_{e,k} = eps` (to
+//! rounding) with each `eps_{e,k}` in (0, [`MAX_MODE_EPS`]]. The previous plan satisfies the
+//! next allocation's rows (a slack allocation never drops below what the plan uses, an active
+//! one only grows), so with exact solves the cost never increases; the uniform allocation is the
+//! first iterate and the best iterate is returned.
+//!
+//! ```no_run
+//! use riskcone::planners::allocation::{iterative_allocation, IraOptions};
+//! use riskcone::planners::{Method, PlannerOptions};
+//! use riskcone::scene::Scene;
+//! let scene = Scene::load(Scene::scene1_path()).unwrap();
+//! let ira = iterative_allocation(&scene, Method::Mta, &PlannerOptions::default(),
+//!     &IraOptions::default()).unwrap();
+//! println!("uniform {:?} -> iterative {:?} in {} re-solves",
+//!     ira.uniform.cost, ira.best.cost, ira.iterations.len() - 1);
+//! ```
+
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::time::Instant;
+
+use nalgebra::DVector;
+use riskcone_backends::{Capabilities, Solution, SolveOptions, Solver, SolverError, Status};
+use riskcone_dsl::risk::constants::{mean_bound_nd, r1, r2};
+use riskcone_dsl::risk::{
+    AvoidEvent, JointAllocation, MeanBound, Moments, RiskKind, RiskStatement,
+};
+use riskcone_dsl::uncertainty::Gaussian;
+use riskcone_dsl::{ConeProgram, StatementBody, VarKind};
+use serde::{Deserialize, Serialize};
+
+use super::{build_with_allocation, default_solver, solve, Method, PlanResult, Planner};
+use super::{PlannerError, PlannerOptions};
+use crate::scene::Scene;
+
+/// The largest risk one (event, mode) may get: the cone reformulation needs `eps_{e,k} < 0.5`.
+pub const MAX_MODE_EPS: f64 = 0.49;
+
+/// Below this a mode's used risk is reported as 0 (the face holds with `Gamma` beyond the
+/// normal quantile of `1e-300`).
+const TINY_EPS: f64 = 1e-300;
+
+/// Settings of [`iterative_allocation`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct IraOptions {
+    /// Ono and Williams' blending: a slack allocation becomes `alpha eps + (1 - alpha) used`,
+    /// in (0, 1) (default 0.5; smaller moves faster).
+    pub alpha: f64,
+    /// Most re-solves after the uniform one (default 10).
+    pub max_iterations: usize,
+    /// Stop when the cost improves by less than `rel_tol (1 + |cost|)` (default 1e-4).
+    pub rel_tol: f64,
+    /// An (event, mode) is active when it uses at least `(1 - active_tol)` of its allocation
+    /// (default 1e-3).
+    pub active_tol: f64,
+    /// Options of every solve (the previous plan is added as `initial_solution`).
+    pub solve: SolveOptions,
+}
+
+impl Default for IraOptions {
+    fn default() -> Self {
+        Self {
+            alpha: 0.5,
+            max_iterations: 10,
+            rel_tol: 1e-4,
+            active_tol: 1e-3,
+            solve: super::default_solve_options(1e-6, Some(60.0)),
+        }
+    }
+}
+
+impl IraOptions {
+    fn check(&self) -> Result<(), PlannerError> {
+        let bad = |what: &str| Err(PlannerError::Allocation(what.to_string()));
+        if !(self.alpha > 0.0 && self.alpha < 1.0) {
+            return bad(&format!("alpha = {} must lie in (0, 1)", self.alpha));
+        }
+        if !(self.rel_tol.is_finite() && self.rel_tol >= 0.0) {
+            return bad(&format!("rel_tol = {} must be finite and >= 0", self.rel_tol));
+        }
+        if !(self.active_tol > 0.0 && self.active_tol < 1.0) {
+            return bad(&format!(
+                "active_tol = {} must lie in (0, 1)",
+                self.active_tol
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One solve of [`iterative_allocation`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IraIteration {
+    /// 0 for the uniform allocation.
+    pub iteration: usize,
+    /// The solver's status.
+    pub status: String,
+    /// The plan's cost (None without a plan).
+    pub cost: Option<f64>,
+    /// Seconds in the solver.
+    pub solve_time_s: f64,
+    /// Seconds building and compiling.
+    pub compile_time_s: f64,
+    /// (event, mode) pairs using their whole allocation at this plan.
+    pub active: usize,
+    /// The allocation solved, `eps[e][k]`.
+    pub allocation: Vec<Vec<f64>>,
+}
+
+/// What [`iterative_allocation`] gives.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IraResult {
+    /// The paper's name of the method.
+    pub method: String,
+    /// The joint risk `eps`.
+    pub eps: f64,
+    /// The mode weights `pi_{e,k}` of the allocation's sum.
+    pub weights: Vec<Vec<f64>>,
+    /// The uniform allocation's plan (the first iterate).
+    pub uniform: PlanResult,
+    /// The best plan found.
+    pub best: PlanResult,
+    /// Its iteration.
+    pub best_iteration: usize,
+    /// Its allocation.
+    pub best_allocation: Vec<Vec<f64>>,
+    /// Every solve, in order.
+    pub iterations: Vec<IraIteration>,
+    /// Why the loop stopped.
+    pub stop: String,
+    /// Seconds in total (builds, solves and reallocations).
+    pub total_time_s: f64,
+}
+
+/// The risk a plan uses on one face: the inverse of the Lemma 1 / Theorem 1 coefficient in eps.
+///
+/// A face's row is `mu^T q + c(eps) sqrt(q^T Sigma q) (+ c_nd ||q||) <= 0` with `c` decreasing
+/// in eps: `c = Gamma(eps)` (trusted), `r1 + Gamma(eps) sqrt(1 + r2)` (robust, one-dimensional
+/// mean bound), `Gamma(eps) sqrt(1 + r2)` with `c_nd = sqrt(T2/N) sqrt(lambda_max(Sigma))`
+/// (robust, n-dimensional). At a plan `q` the row holds exactly for `c(eps) <= c*`, so the
+/// smallest eps is `Gamma^-1((c* - r1) / sqrt(1 + r2))`, found by bisection on
+/// [`RiskKind::gamma`] (the compiler's own constant) in log eps. `r1`, `r2`, `T2` are cached per
+/// sample count.
+#[derive(Debug, Clone)]
+pub struct RiskInverse {
+    kind: RiskKind,
+    moments: Moments,
+    cache: HashMap<(usize, usize), (f64, f64, f64)>,
+}
+
+impl RiskInverse {
+    /// For rows of `kind` with `moments`.
+    pub fn new(kind: RiskKind, moments: Moments) -> Self {
+        Self {
+            kind,
+            moments,
+            cache: HashMap::new(),
+        }
+    }
+
+    /// `(r1, sqrt(1 + r2), nd constant)` for `n` samples in dimension `dim`.
+    fn robust(&mut self, n: usize, dim: usize) -> Result<(f64, f64, f64), PlannerError> {
+        let Moments::Robust { beta, mean_bound } = self.moments else {
+            return Ok((0.0, 1.0, 0.0));
+        };
+        if let Some(c) = self.cache.get(&(n, dim)) {
+            return Ok(*c);
+        }
+        let s = (1.0 + r2(n, beta.beta_cov())?).sqrt();
+        let c = match mean_bound {
+            MeanBound::OneDim => (r1(n, beta.beta_mean())?, s, 0.0),
+            MeanBound::NDim => (0.0, s, mean_bound_nd(n, dim, beta.beta_mean())?),
+        };
+        self.cache.insert((n, dim), c);
+        Ok(c)
+    }
+
+    /// The smallest eps in `[0, 0.5]` at which the face with moments `gaussian` (estimated from
+    /// `n_samples`, needed for robust moments) holds at `q`: 0 when it holds beyond any
+    /// representable risk, 0.5 when no eps below 0.5 makes it hold.
+    ///
+    /// Errors: robust moments without a sample count; a constant the numerics cannot resolve.
+    pub fn face_eps(
+        &mut self,
+        gaussian: &Gaussian,
+        n_samples: Option<usize>,
+        q: &DVector<f64>,
+    ) -> Result<f64, PlannerError> {
+        let dim = gaussian.dim();
+        let (r1, s, nd) = match self.moments {
+            Moments::Trusted => (0.0, 1.0, 0.0),
+            Moments::Robust { .. } => {
+                let n = n_samples.ok_or_else(|| {
+                    PlannerError::Allocation("robust moments need a sample count".into())
+                })?;
+                self.robust(n, dim)?
+            }
+        };
+        let cov = gaussian.cov();
+        let sigma_q = (q.transpose() * cov * q)[(0, 0)].max(0.0).sqrt();
+        let mut head = -gaussian.mean().dot(q);
+        if nd > 0.0 {
+            let lambda_max = cov
+                .clone()
+                .symmetric_eigen()
+                .eigenvalues
+                .iter()
+                .fold(0.0f64, |m, v| m.max(*v));
+            head -= nd * lambda_max.sqrt() * q.norm();
+        }
+        if sigma_q <= 1e-12 * (1.0 + head.abs()) {
+            // No spread: the row is deterministic.
+            return Ok(if head >= 0.0 { 0.0 } else { 0.5 });
+        }
+        // Largest Gamma the row allows at q.
+        let gamma_star = (head / sigma_q - r1) / s;
+        let gamma = |e: f64| self.kind.gamma(e);
+        let near_half = 0.5 * (1.0 - 1e-12);
+        if gamma_star <= gamma(near_half)? {
+            return Ok(0.5);
+        }
+        if gamma_star >= gamma(TINY_EPS)? {
+            return Ok(0.0);
+        }
+        // Gamma decreases in eps: bisection in log eps keeps relative accuracy.
+        let (mut lo, mut hi) = (TINY_EPS.ln(), near_half.ln());
+        for _ in 0..80 {
+            let mid = 0.5 * (lo + hi);
+            if gamma(mid.exp())? > gamma_star {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Ok(hi.exp())
+    }
+}
+
+/// The risk one (event, mode) uses at a plan, and the face it uses it on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ModeUse {
+    /// The smallest eps at which some face's row still holds at the plan.
+    pub used: f64,
+    /// That face.
+    pub face: usize,
+}
+
+/// The planner's joint avoidance statement: events, allocation, kind, moments.
+pub fn joint_statement(
+    planner: &Planner,
+) -> Result<(&[AvoidEvent], &[Vec<f64>], RiskKind, Moments), PlannerError> {
+    planner
+        .model
+        .statements()
+        .iter()
+        .find_map(|st| match &st.body {
+            StatementBody::Risk(r) => match &**r {
+                RiskStatement::Avoid {
+                    events,
+                    eps,
+                    kind,
+                    moments,
+                    ..
+                } => Some((events.as_slice(), eps.as_slice(), *kind, *moments)),
+                RiskStatement::Single { .. } => None,
+            },
+            _ => None,
+        })
+        .ok_or_else(|| PlannerError::Allocation("the planner has no avoidance statement".into()))
+}
+
+/// The mode weights `pi_{e,k}` of the planner's events.
+pub fn mode_weights(planner: &Planner) -> Result<Vec<Vec<f64>>, PlannerError> {
+    let (events, ..) = joint_statement(planner)?;
+    Ok(events
+        .iter()
+        .map(|e| e.polytope.modes.iter().map(|m| m.weight).collect())
+        .collect())
+}
+
+/// Per event and mode, the risk the plan `x` (the planner's program variables) uses.
+///
+/// Errors: see [`RiskInverse::face_eps`].
+pub fn risk_used(planner: &Planner, x: &[f64]) -> Result<Vec<Vec<ModeUse>>, PlannerError> {
+    let (events, _, kind, moments) = joint_statement(planner)?;
+    let mut inverse = RiskInverse::new(kind, moments);
+    let mut out = Vec::with_capacity(events.len());
+    for event in events {
+        let q = event.q.eval(x);
+        let mut modes = Vec::with_capacity(event.polytope.modes.len());
+        for mode in &event.polytope.modes {
+            let mut best = ModeUse {
+                used: f64::INFINITY,
+                face: 0,
+            };
+            for (i, face) in mode.faces.iter().enumerate() {
+                let (g, n) = face.moments();
+                let used = inverse.face_eps(&g, n, &q)?;
+                if used < best.used {
+                    best = ModeUse { used, face: i };
+                }
+            }
+            modes.push(best);
+        }
+        out.push(modes);
+    }
+    Ok(out)
+}
+
+/// `sum_e sum_k pi_{e,k} eps_{e,k}`.
+pub fn allocation_total(weights: &[Vec<f64>], eps: &[Vec<f64>]) -> f64 {
+    weights
+        .iter()
+        .zip(eps)
+        .flat_map(|(w, e)| w.iter().zip(e).map(|(a, b)| a * b))
+        .sum()
+}
+
+/// One IRA step: slack (event, mode) pairs (using less than `(1 - active_tol)` of their
+/// allocation) become `alpha eps + (1 - alpha) used`; the freed weighted risk goes to the active
+/// ones in proportion to their allocation, none above [`MAX_MODE_EPS`] (what cannot be placed
+/// is handed back to the slack ones); finally the whole allocation is scaled to sum to `total`
+/// exactly. Returns the new allocation and the number of active pairs.
+///
+/// The shapes of `weights`, `current` and `used` must agree (an internal invariant).
+pub fn reallocate(
+    total: f64,
+    weights: &[Vec<f64>],
+    current: &[Vec<f64>],
+    used: &[Vec<f64>],
+    alpha: f64,
+    active_tol: f64,
+) -> (Vec<Vec<f64>>, usize) {
+    let mut next: Vec<Vec<f64>> = current.to_vec();
+    let mut active: Vec<(usize, usize)> = Vec::new();
+    let mut freed_by: Vec<(usize, usize, f64)> = Vec::new();
+    let mut freed = 0.0;
+    for (e, row) in current.iter().enumerate() {
+        for (k, &eps) in row.iter().enumerate() {
+            let u = used[e][k].max(0.0);
+            if u >= (1.0 - active_tol) * eps {
+                active.push((e, k));
+            } else {
+                let shrunk = alpha * eps + (1.0 - alpha) * u;
+                let gain = weights[e][k] * (eps - shrunk);
+                next[e][k] = shrunk;
+                freed += gain;
+                freed_by.push((e, k, gain));
+            }
+        }
+    }
+    let n_active = active.len();
+    let mut left = freed;
+    // Water filling: scale the uncapped active ones up together, capping at MAX_MODE_EPS.
+    while left > 0.0 && !active.is_empty() {
+        let held: f64 = active
+            .iter()
+            .map(|&(e, k)| weights[e][k] * next[e][k])
+            .sum();
+        let factor = 1.0 + left / held;
+        let mut capped = Vec::new();
+        for (idx, &(e, k)) in active.iter().enumerate() {
+            if next[e][k] * factor > MAX_MODE_EPS {
+                capped.push(idx);
+            }
+        }
+        if capped.is_empty() {
+            for &(e, k) in &active {
+                next[e][k] *= factor;
+            }
+            left = 0.0;
+        } else {
+            for &idx in capped.iter().rev() {
+                let (e, k) = active.remove(idx);
+                left -= weights[e][k] * (MAX_MODE_EPS - next[e][k]);
+                next[e][k] = MAX_MODE_EPS;
+            }
+        }
+    }
+    if left > 0.0 && freed > 0.0 {
+        // Everything active is capped: give the rest back where it came from.
+        for &(e, k, gain) in &freed_by {
+            next[e][k] += left * gain / freed / weights[e][k];
+        }
+    }
+    let sum = allocation_total(weights, &next);
+    if sum > 0.0 {
+        let scale = total / sum;
+        for row in &mut next {
+            for v in row.iter_mut() {
+                *v *= scale;
+            }
+        }
+    }
+    (next, n_active)
+}
+
+/// The uniform allocation `eps / E` for every (event, mode) of `weights`.
+pub fn uniform_allocation(total: f64, weights: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let n = weights.len().max(1) as f64;
+    weights
+        .iter()
+        .map(|w| vec![total / n; w.len()])
+        .collect()
+}
+
+/// A starting point for `program` from the plan `x_prev` of `prev`: continuous variables by
+/// name (0 when new), and for every one-hot group the face the plan used (`uses`), or when that
+/// face was presolved away the kept face using the least risk. Branch and bound fixes the
+/// binaries and solves for the rest, so the continuous values need not be exact.
+fn seed(
+    program: &ConeProgram,
+    prev: &ConeProgram,
+    x_prev: &[f64],
+    events: &[AvoidEvent],
+    uses: &[Vec<ModeUse>],
+    face_used: &HashMap<(usize, usize, usize), f64>,
+) -> Vec<f64> {
+    let by_name: HashMap<&str, f64> = prev
+        .variables
+        .iter()
+        .zip(x_prev)
+        .map(|(v, x)| (v.name.as_str(), *x))
+        .collect();
+    let mut x0: Vec<f64> = program
+        .variables
+        .iter()
+        .map(|v| {
+            let x = by_name.get(v.name.as_str()).copied().unwrap_or(0.0);
+            if v.kind == VarKind::Binary {
+                x.round().clamp(0.0, 1.0)
+            } else {
+                x
+            }
+        })
+        .collect();
+    let event_of: HashMap<(usize, usize), usize> = events
+        .iter()
+        .enumerate()
+        .map(|(e, ev)| ((ev.obstacle, ev.step), e))
+        .collect();
+    for g in &program.groups {
+        let (Some(j), Some(t), Some(k)) = (g.obstacle, g.step, g.mode) else {
+            continue;
+        };
+        let Some(&e) = event_of.get(&(j, t)) else {
+            continue;
+        };
+        let faces: Vec<Option<usize>> = g
+            .rows
+            .iter()
+            .map(|rows| rows.first().and_then(|&r| program.rows[r].tags.face))
+            .collect();
+        let wanted = uses[e][k].face;
+        let pick = faces
+            .iter()
+            .position(|f| *f == Some(wanted))
+            .or_else(|| {
+                (0..faces.len()).min_by(|&a, &b| {
+                    let u = |i: usize| {
+                        faces[i]
+                            .and_then(|f| face_used.get(&(e, k, f)).copied())
+                            .unwrap_or(f64::INFINITY)
+                    };
+                    u(a).total_cmp(&u(b))
+                })
+            })
+            .unwrap_or(0);
+        for (i, &v) in g.vars.iter().enumerate() {
+            x0[v] = if i == pick { 1.0 } else { 0.0 };
+        }
+    }
+    x0
+}
+
+/// Per (event, mode, face) the risk used at `x`, for choosing among presolved faces.
+fn face_uses(
+    planner: &Planner,
+    x: &[f64],
+) -> Result<HashMap<(usize, usize, usize), f64>, PlannerError> {
+    let (events, _, kind, moments) = joint_statement(planner)?;
+    let mut inverse = RiskInverse::new(kind, moments);
+    let mut out = HashMap::new();
+    for (e, event) in events.iter().enumerate() {
+        let q = event.q.eval(x);
+        for (k, mode) in event.polytope.modes.iter().enumerate() {
+            for (i, face) in mode.faces.iter().enumerate() {
+                let (g, n) = face.moments();
+                out.insert((e, k, i), inverse.face_eps(&g, n, &q)?);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Iterative risk allocation for `method` on `scene` (see the module documentation): the
+/// uniform allocation first, then at most `ira.max_iterations` re-solves, each seeded with the
+/// best plan so far. The scene's `risk.epsilon` is the joint risk.
+///
+/// When the uniform planner has no plan (infeasible, or a limit without a point) the result has
+/// that single iterate. A later solve without a plan, or worse than the best, ends the loop.
+///
+/// Errors: the scenario method (no risk to allocate), `alpha`/`active_tol` outside (0, 1), a
+/// negative or NaN `rel_tol`, and the errors of [`build_with_allocation`] and [`solve`].
+pub fn iterative_allocation(
+    scene: &Scene,
+    method: Method,
+    options: &PlannerOptions,
+    ira: &IraOptions,
+) -> Result<IraResult, PlannerError> {
+    let start = Instant::now();
+    ira.check()?;
+    if method.kind().is_none() {
+        return Err(PlannerError::Allocation(format!(
+            "the {} planner has no risk level to allocate",
+            method.paper_name()
+        )));
+    }
+    let backend = default_solver();
+    iterate(scene, method, options, ira, &*backend, start)
+}
+
+struct Iterate {
+    planner: Planner,
+    result: PlanResult,
+    x: Vec<f64>,
+    allocation: Vec<Vec<f64>>,
+    iteration: usize,
+}
+
+/// A backend that keeps the last solution it returned, so that [`solve`]'s reading of the plan
+/// and the raw point come from one solve.
+pub(crate) struct Recorder<'a> {
+    inner: &'a dyn Solver,
+    last: RefCell<Option<Solution>>,
+}
+
+impl<'a> Recorder<'a> {
+    pub(crate) fn new(inner: &'a dyn Solver) -> Self {
+        Self {
+            inner,
+            last: RefCell::new(None),
+        }
+    }
+
+    pub(crate) fn take(&self) -> Option<Solution> {
+        self.last.borrow_mut().take()
+    }
+}
+
+impl Solver for Recorder<'_> {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+
+    fn capabilities(&self) -> Capabilities {
+        self.inner.capabilities()
+    }
+
+    fn solve(
+        &self,
+        program: &ConeProgram,
+        options: &SolveOptions,
+    ) -> Result<Solution, SolverError> {
+        let sol = self.inner.solve(program, options)?;
+        *self.last.borrow_mut() = Some(sol.clone());
+        Ok(sol)
+    }
+}
+
+/// Solves `planner`: the plan and the raw point (empty without a usable plan).
+pub(crate) fn solve_point(
+    planner: &Planner,
+    backend: &dyn Solver,
+    options: &SolveOptions,
+) -> Result<(PlanResult, Vec<f64>), PlannerError> {
+    let recorder = Recorder::new(backend);
+    let result = solve(planner, &recorder, options)?;
+    let x = match recorder.take() {
+        Some(sol)
+            if sol.has_point()
+                && matches!(
+                    sol.status,
+                    Status::Optimal | Status::TimeLimit | Status::NodeLimit
+                ) =>
+        {
+            sol.x
+        }
+        _ => Vec::new(),
+    };
+    Ok((result, x))
+}
+
+fn iterate(
+    scene: &Scene,
+    method: Method,
+    options: &PlannerOptions,
+    ira: &IraOptions,
+    backend: &dyn Solver,
+    start: Instant,
+) -> Result<IraResult, PlannerError> {
+    let eps = scene.risk.epsilon;
+    let planner = build_with_allocation(scene, method, options, JointAllocation::Uniform)?;
+    let weights = mode_weights(&planner)?;
+    let allocation = joint_statement(&planner)?.1.to_vec();
+    let (uniform, x) = solve_point(&planner, backend, &ira.solve)?;
+    let mut iterations = vec![IraIteration {
+        iteration: 0,
+        status: uniform.status.clone(),
+        cost: uniform.cost,
+        solve_time_s: uniform.solve_time_s,
+        compile_time_s: uniform.compile_time_s,
+        active: 0,
+        allocation: allocation.clone(),
+    }];
+    let finish = |best: Iterate, iterations: Vec<IraIteration>, stop: &str, uniform| {
+        Ok(IraResult {
+            method: method.paper_name().to_string(),
+            eps,
+            weights: weights.clone(),
+            uniform,
+            best: best.result,
+            best_iteration: best.iteration,
+            best_allocation: best.allocation,
+            iterations,
+            stop: stop.to_string(),
+            total_time_s: start.elapsed().as_secs_f64(),
+        })
+    };
+    let mut best = Iterate {
+        planner,
+        result: uniform.clone(),
+        x,
+        allocation,
+        iteration: 0,
+    };
+    let Some(mut best_cost) = uniform.cost.filter(|_| !best.x.is_empty()) else {
+        return finish(best, iterations, "the uniform allocation has no plan", uniform);
+    };
+    let mut stop = "max iterations";
+    for it in 1..=ira.max_iterations {
+        let uses = risk_used(&best.planner, &best.x)?;
+        let used: Vec<Vec<f64>> = uses
+            .iter()
+            .map(|r| r.iter().map(|u| u.used).collect())
+            .collect();
+        let (next, active) = reallocate(
+            eps,
+            &weights,
+            &best.allocation,
+            &used,
+            ira.alpha,
+            ira.active_tol,
+        );
+        iterations
+            .last_mut()
+            .expect("at least the uniform iterate")
+            .active = active;
+        if active == 0 {
+            stop = "no active risk constraint (the plan is not limited by the risk)";
+            break;
+        }
+        let planner = build_with_allocation(
+            scene,
+            method,
+            options,
+            JointAllocation::PerEventMode(next.clone()),
+        )?;
+        let face_used = face_uses(&best.planner, &best.x)?;
+        let (events, ..) = joint_statement(&planner)?;
+        let x0 = seed(
+            &planner.program,
+            &best.planner.program,
+            &best.x,
+            events,
+            &uses,
+            &face_used,
+        );
+        let mut opts = ira.solve.clone();
+        opts.initial_solution = Some(x0);
+        let (result, x) = solve_point(&planner, backend, &opts)?;
+        iterations.push(IraIteration {
+            iteration: it,
+            status: result.status.clone(),
+            cost: result.cost,
+            solve_time_s: result.solve_time_s,
+            compile_time_s: result.compile_time_s,
+            active: 0,
+            allocation: next.clone(),
+        });
+        let Some(cost) = result.cost.filter(|_| !x.is_empty()) else {
+            stop = "a re-solve gave no plan";
+            break;
+        };
+        let improvement = best_cost - cost;
+        if improvement > 0.0 {
+            best = Iterate {
+                planner,
+                result,
+                x,
+                allocation: next,
+                iteration: it,
+            };
+            best_cost = cost;
+        }
+        if improvement < ira.rel_tol * (1.0 + best_cost.abs()) {
+            stop = "converged (cost improvement below rel_tol)";
+            break;
+        }
+    }
+    finish(best, iterations, stop, uniform)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{dmatrix, dvector};
+
+    fn gaussian() -> Gaussian {
+        // delta = (-1, 0, 3 + noise): outside the face x >= 3 with spread 0.5 in the offset.
+        Gaussian::new(
+            dvector![-1.0, 0.0, 3.0],
+            dmatrix![0.0, 0.0, 0.0; 0.0, 0.0, 0.0; 0.0, 0.0, 0.25],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn chance_inverse_matches_the_normal_tail() {
+        // At q = (4, 0, 1): mu^T q = -1, sigma = 0.5, so Gamma* = 2 and the risk used is
+        // P(Z > 2) = 0.022750131948179195 (scipy.stats.norm.sf(2)).
+        let mut inv = RiskInverse::new(RiskKind::Chance, Moments::Trusted);
+        let used = inv
+            .face_eps(&gaussian(), None, &dvector![4.0, 0.0, 1.0])
+            .unwrap();
+        assert!((used - 0.022750131948179195).abs() < 1e-12, "{used}");
+        // On the wrong side of the mean: no eps below 0.5 suffices.
+        let used = inv
+            .face_eps(&gaussian(), None, &dvector![2.5, 0.0, 1.0])
+            .unwrap();
+        assert_eq!(used, 0.5);
+        // Far away: below any representable risk.
+        let used = inv
+            .face_eps(&gaussian(), None, &dvector![1e3, 0.0, 1.0])
+            .unwrap();
+        assert_eq!(used, 0.0);
+    }
+
+    #[test]
+    fn cvar_inverse_matches_scipy() {
+        // Gamma* = 2: eps with phi(z) / eps = 2, z = Phi^-1(1 - eps) (scipy, below).
+        let mut inv = RiskInverse::new(RiskKind::Cvar, Moments::Trusted);
+        let used = inv
+            .face_eps(&gaussian(), None, &dvector![4.0, 0.0, 1.0])
+            .unwrap();
+        assert!((used - CVAR_EPS_AT_GAMMA_2).abs() < 1e-10, "{used}");
+    }
+
+    /// scipy 1.17: brentq(lambda e: norm.pdf(norm.isf(e)) / e - 2, 1e-9, 0.49, xtol=1e-17,
+    /// rtol=1e-15).
+    const CVAR_EPS_AT_GAMMA_2: f64 = 0.057991779570730574;
+
+    #[test]
+    fn reallocation_keeps_the_sum_and_moves_risk_to_active() {
+        let weights = vec![vec![0.3, 0.7], vec![1.0], vec![0.5, 0.5]];
+        let total = 0.05;
+        let current = uniform_allocation(total, &weights);
+        let u = total / 3.0;
+        // Event 0 mode 1 active, event 2 mode 0 active, the rest use a tenth or nothing.
+        let used = vec![vec![0.1 * u, u], vec![0.0], vec![u, 0.0]];
+        let (next, active) = reallocate(total, &weights, &current, &used, 0.5, 1e-3);
+        assert_eq!(active, 2);
+        assert!((allocation_total(&weights, &next) - total).abs() < 1e-15);
+        // Slack ones: alpha eps + (1 - alpha) used.
+        assert!((next[0][0] - (0.5 * u + 0.05 * u)).abs() < 1e-12);
+        assert!((next[1][0] - 0.5 * u).abs() < 1e-12);
+        // Freed: 0.3 * 0.45 u + 1.0 * 0.5 u + 0.5 * 0.5 u = 0.885 u, shared by the active
+        // ones (held 0.7 u + 0.5 u = 1.2 u) in proportion: factor 1 + 0.885 / 1.2.
+        let f = 1.0 + 0.885 / 1.2;
+        assert!((next[0][1] - u * f).abs() < 1e-12);
+        assert!((next[2][0] - u * f).abs() < 1e-12);
+    }
+
+    #[test]
+    fn reallocation_caps_at_max_mode_eps() {
+        // One tiny-weight active mode: it cannot take the freed risk, which goes back.
+        let weights = vec![vec![0.02, 0.98], vec![1.0]];
+        let total = 0.4;
+        let current = vec![vec![0.1, 0.1], vec![0.3]];
+        let used = vec![vec![0.1, 0.0], vec![0.0]];
+        let (next, active) = reallocate(total, &weights, &current, &used, 0.5, 1e-3);
+        assert_eq!(active, 1);
+        assert!((allocation_total(&weights, &next) - total).abs() < 1e-14);
+        assert!(next.iter().flatten().all(|&v| v > 0.0 && v <= MAX_MODE_EPS));
+        assert!((next[0][0] - MAX_MODE_EPS).abs() < 1e-15);
+        // Freed 0.98 * 0.05 + 0.15 = 0.199, placed 0.02 * 0.39 = 0.0078; the rest, 0.1912,
+        // goes back in proportion to what was freed: 0.049 and 0.15 of 0.199.
+        let back = 0.199 - 0.0078;
+        assert!((next[0][1] - (0.05 + back * 0.049 / 0.199 / 0.98)).abs() < 1e-12);
+        assert!((next[1][0] - (0.15 + back * 0.15 / 0.199)).abs() < 1e-12);
+    }
+}
