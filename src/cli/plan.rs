@@ -107,7 +107,7 @@ pub struct PlanArgs {
     #[arg(long, value_enum, default_value = "uniform")]
     pub allocation: AllocationArg,
     /// Most re-solves of the iterative allocation.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 20)]
     pub ira_iterations: usize,
     /// When the plan is infeasible, say why: the (obstacle, mode, step) rows lacking room and
     /// the smallest eps that would make it feasible.
@@ -165,9 +165,11 @@ pub fn run(args: &PlanArgs) -> Result<(), Box<dyn std::error::Error>> {
         }
     };
     let diagnosis = if args.explain {
+        // Each solve of the diagnosis gets the user's time limit, 30 s without one.
+        let defaults = DiagnoseOptions::default();
         let opts = DiagnoseOptions {
-            solve: solve_options.clone(),
-            ..DiagnoseOptions::default()
+            solve: default_solve_options(args.gap, args.time_limit.or(defaults.solve.time_limit)),
+            ..defaults
         };
         Some(diagnose_planner(&scene, &planner, &result, &opts, start)?)
     } else {

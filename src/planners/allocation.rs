@@ -57,7 +57,7 @@ pub struct IraOptions {
     /// Ono and Williams' blending: a slack allocation becomes `alpha eps + (1 - alpha) used`,
     /// in (0, 1) (default 0.5; smaller moves faster).
     pub alpha: f64,
-    /// Most re-solves after the uniform one (default 10).
+    /// Most re-solves after the uniform one (default 20).
     pub max_iterations: usize,
     /// Stop when the cost improves by less than `rel_tol (1 + |cost|)` (default 1e-4).
     pub rel_tol: f64,
@@ -72,7 +72,7 @@ impl Default for IraOptions {
     fn default() -> Self {
         Self {
             alpha: 0.5,
-            max_iterations: 10,
+            max_iterations: 20,
             rel_tol: 1e-4,
             active_tol: 1e-3,
             solve: super::default_solve_options(1e-6, Some(60.0)),
@@ -536,7 +536,17 @@ struct Iterate {
     result: PlanResult,
     x: Vec<f64>,
     allocation: Vec<Vec<f64>>,
+    uses: Vec<Vec<ModeUse>>,
     iteration: usize,
+}
+
+/// (event, mode) pairs that use at least `(1 - tol)` of their allocation.
+fn count_active(uses: &[Vec<ModeUse>], allocation: &[Vec<f64>], tol: f64) -> usize {
+    uses.iter()
+        .zip(allocation)
+        .flat_map(|(u, a)| u.iter().zip(a))
+        .filter(|(u, &a)| u.used >= (1.0 - tol) * a)
+        .count()
 }
 
 /// A backend that keeps the last solution it returned, so that [`solve`]'s reading of the plan
@@ -615,13 +625,18 @@ fn iterate(
     let weights = mode_weights(&planner)?;
     let allocation = joint_statement(&planner)?.1.to_vec();
     let (uniform, x) = solve_point(&planner, backend, &ira.solve)?;
+    let uses = if x.is_empty() {
+        Vec::new()
+    } else {
+        risk_used(&planner, &x)?
+    };
     let mut iterations = vec![IraIteration {
         iteration: 0,
         status: uniform.status.clone(),
         cost: uniform.cost,
         solve_time_s: uniform.solve_time_s,
         compile_time_s: uniform.compile_time_s,
-        active: 0,
+        active: count_active(&uses, &allocation, ira.active_tol),
         allocation: allocation.clone(),
     }];
     let finish = |best: Iterate, iterations: Vec<IraIteration>, stop: &str, uniform| {
@@ -643,6 +658,7 @@ fn iterate(
         result: uniform.clone(),
         x,
         allocation,
+        uses,
         iteration: 0,
     };
     let Some(mut best_cost) = uniform.cost.filter(|_| !best.x.is_empty()) else {
@@ -650,12 +666,16 @@ fn iterate(
     };
     let mut stop = "max iterations";
     for it in 1..=ira.max_iterations {
-        let uses = risk_used(&best.planner, &best.x)?;
-        let used: Vec<Vec<f64>> = uses
+        if count_active(&best.uses, &best.allocation, ira.active_tol) == 0 {
+            stop = "no active risk constraint (the plan is not limited by the risk)";
+            break;
+        }
+        let used: Vec<Vec<f64>> = best
+            .uses
             .iter()
             .map(|r| r.iter().map(|u| u.used).collect())
             .collect();
-        let (next, active) = reallocate(
+        let (next, _) = reallocate(
             eps,
             &weights,
             &best.allocation,
@@ -663,14 +683,6 @@ fn iterate(
             ira.alpha,
             ira.active_tol,
         );
-        iterations
-            .last_mut()
-            .expect("at least the uniform iterate")
-            .active = active;
-        if active == 0 {
-            stop = "no active risk constraint (the plan is not limited by the risk)";
-            break;
-        }
         let planner = build_with_allocation(
             scene,
             method,
@@ -684,19 +696,24 @@ fn iterate(
             &best.planner.program,
             &best.x,
             events,
-            &uses,
+            &best.uses,
             &face_used,
         );
         let mut opts = ira.solve.clone();
         opts.initial_solution = Some(x0);
         let (result, x) = solve_point(&planner, backend, &opts)?;
+        let uses = if x.is_empty() {
+            Vec::new()
+        } else {
+            risk_used(&planner, &x)?
+        };
         iterations.push(IraIteration {
             iteration: it,
             status: result.status.clone(),
             cost: result.cost,
             solve_time_s: result.solve_time_s,
             compile_time_s: result.compile_time_s,
-            active: 0,
+            active: count_active(&uses, &next, ira.active_tol),
             allocation: next.clone(),
         });
         let Some(cost) = result.cost.filter(|_| !x.is_empty()) else {
@@ -710,6 +727,7 @@ fn iterate(
                 result,
                 x,
                 allocation: next,
+                uses,
                 iteration: it,
             };
             best_cost = cost;

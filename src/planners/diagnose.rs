@@ -6,8 +6,11 @@
 //!   so that the program is feasible whatever the obstacles do, and minimises the sum of the
 //!   slacks. Face normals are unit vectors in the plane and `q = [p; 1]`, so a slack is metres
 //!   of clearance the chosen face lacks at that step ([`elastic_room`] reports every
-//!   (obstacle, mode, step, face) with a nonzero slack). The copy is compiled without presolve,
-//!   so no face is ruled out before the slacks can pay for it.
+//!   (obstacle, mode, step, face) with a nonzero slack). The copy is of the program as
+//!   compiled, with presolve: the faces presolve dropped cannot hold anywhere the ego can be,
+//!   so the minimum is over the faces that can (compiling without presolve would add those
+//!   faces' binaries and, measured on a stalled-vehicle scene, turn a 1 s elastic solve into
+//!   one that does not close its gap in 20 s).
 //! - **Which eps would do?** Feasibility only grows with eps (every `Gamma` decreases in it),
 //!   so [`smallest_feasible_eps`] bisects on `log eps` between the requested eps and
 //!   [`EPS_CEILING`], rebuilding the planner and solving its feasibility problem (zero
@@ -32,9 +35,9 @@
 
 use std::time::Instant;
 
-use riskcone_backends::{LpBounds, SolveOptions, Solver, Status};
+use riskcone_backends::{SolveOptions, Solver, Status};
 use riskcone_dsl::program::{BoundRows, RowOrigin, RowTags, StatementInfo, StatementKind};
-use riskcone_dsl::{CompileOptions, ConeProgram, VarKind, VariableInfo};
+use riskcone_dsl::{ConeProgram, VarKind, VariableInfo};
 use riskcone_dsl::program::{Cone, CscMatrix};
 use serde::{Deserialize, Serialize};
 
@@ -248,20 +251,17 @@ pub struct Diagnosis {
     pub time_s: f64,
 }
 
-/// Solves the elastic copy of `planner`'s model (compiled without presolve) and reports the
-/// room missing per (obstacle, mode, step).
+/// Solves the elastic copy of `planner`'s program and reports the room missing per
+/// (obstacle, mode, step).
 ///
-/// Errors: the model does not compile, the backend cannot run.
+/// Errors: the backend cannot run.
 pub fn elastic_room(
     planner: &super::Planner,
     backend: &dyn Solver,
     options: &SolveOptions,
     room_tol: f64,
 ) -> Result<Room, PlannerError> {
-    let mut model = planner.model.clone();
-    model.set_compile_options(CompileOptions { presolve: false });
-    let program = model.compile_with(&LpBounds)?;
-    let el = elastic(&program);
+    let el = elastic(&planner.program);
     let mut opts = options.clone();
     opts.initial_solution = None;
     let sol = backend.solve(&el.program, &opts)?;
