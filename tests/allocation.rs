@@ -183,7 +183,10 @@ fn iterative_allocation_on_a_synthetic_scene() {
 
     // The final plan meets Lemma 1 with its own allocation (independent moments and Gamma).
     let margins = lemma1_margins(&scene, &r.best.trajectory_world, &r.best_allocation);
-    let worst = margins.iter().flatten().fold(f64::NEG_INFINITY, |a, &b| a.max(b));
+    let worst = margins
+        .iter()
+        .flatten()
+        .fold(f64::NEG_INFINITY, |a, &b| a.max(b));
     assert!(worst <= 1e-5, "a row is violated by {worst}");
 
     // Re-solving the model built with the final allocation, without a seed, gives its cost.
@@ -196,7 +199,10 @@ fn iterative_allocation_on_a_synthetic_scene() {
     .unwrap();
     let again = solve(&planner, &*default_solver(), &ira_options(0).solve).unwrap();
     let c = again.cost.unwrap();
-    assert!((c - best).abs() <= 1e-5 * (1.0 + best.abs()), "{c} vs {best}");
+    assert!(
+        (c - best).abs() <= 1e-5 * (1.0 + best.abs()),
+        "{c} vs {best}"
+    );
 
     // Monte Carlo: the joint collision probability stays within eps.
     let groups = face_groups(&scene, FaceConvention::Authors).unwrap();
@@ -237,7 +243,10 @@ fn risk_used_is_where_the_face_row_is_tight() {
         .map(|u| u.used / eps_e)
         .fold(0.0f64, f64::max);
     assert!(ratio <= 1.0 + 1e-4, "a mode uses {ratio} of its eps");
-    assert!(ratio >= 0.999, "no active mode (largest use {ratio} of eps)");
+    assert!(
+        ratio >= 0.999,
+        "no active mode (largest use {ratio} of eps)"
+    );
     // Positions of the plan from the program's own point, through the trajectory handles.
     let mut xs = Vec::new();
     let mut ys = Vec::new();
@@ -292,13 +301,12 @@ fn bad_allocations_and_the_scenario_planner_are_refused() {
     let n = scene.obstacles.len() * scene.horizon;
     // Sums to 2 eps.
     let too_much = JointAllocation::PerEvent(vec![2.0 * scene.risk.epsilon / n as f64; n]);
-    assert!(build_with_allocation(&scene, Method::Mta, &PlannerOptions::default(), too_much)
-        .is_err());
+    assert!(
+        build_with_allocation(&scene, Method::Mta, &PlannerOptions::default(), too_much).is_err()
+    );
     // Wrong number of events.
     let short = JointAllocation::PerEvent(vec![scene.risk.epsilon / (n - 1) as f64; n - 1]);
-    assert!(
-        build_with_allocation(&scene, Method::Mta, &PlannerOptions::default(), short).is_err()
-    );
+    assert!(build_with_allocation(&scene, Method::Mta, &PlannerOptions::default(), short).is_err());
     let err = iterative_allocation(
         &scene,
         Method::Scenario,
@@ -311,8 +319,9 @@ fn bad_allocations_and_the_scenario_planner_are_refused() {
         alpha: 1.0,
         ..IraOptions::default()
     };
-    assert!(iterative_allocation(&scene, Method::Mta, &PlannerOptions::default(), &bad_alpha)
-        .is_err());
+    assert!(
+        iterative_allocation(&scene, Method::Mta, &PlannerOptions::default(), &bad_alpha).is_err()
+    );
 }
 
 #[test]
@@ -332,7 +341,10 @@ fn iterative_allocation_on_scene_1() {
     let best = r.best.cost.unwrap();
     assert!(best <= uniform + 1e-9);
     let margins = lemma1_margins(&scene, &r.best.trajectory_world, &r.best_allocation);
-    let worst = margins.iter().flatten().fold(f64::NEG_INFINITY, |a, &b| a.max(b));
+    let worst = margins
+        .iter()
+        .flatten()
+        .fold(f64::NEG_INFINITY, |a, &b| a.max(b));
     assert!(worst <= 1e-5, "a row is violated by {worst}");
 }
 
@@ -387,6 +399,9 @@ fn cli_prints_uniform_and_final_cost() {
         "1",
     ]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("uniform cost") && text.contains("final cost"), "{text}");
+    assert!(
+        text.contains("uniform cost") && text.contains("final cost"),
+        "{text}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

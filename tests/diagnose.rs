@@ -104,10 +104,17 @@ fn check_verdict(scene: &Scene, method: Method, po: &PlannerOptions, d: &Diagnos
         Some(e) => {
             assert!(e > scene.risk.epsilon && e < 0.5, "{e}");
             assert!(plans_at(scene, method, po, e), "infeasible at min_eps {e}");
-            assert!(!plans_at(scene, method, po, 0.9 * e), "feasible at 0.9 x {e}");
+            assert!(
+                !plans_at(scene, method, po, 0.9 * e),
+                "feasible at 0.9 x {e}"
+            );
         }
         None => {
-            assert!(d.eps_verdict.contains("no eps < 0.5 suffices"), "{}", d.eps_verdict);
+            assert!(
+                d.eps_verdict.contains("no eps < 0.5 suffices"),
+                "{}",
+                d.eps_verdict
+            );
             assert!(!plans_at(scene, method, po, 0.499));
         }
     }
@@ -127,7 +134,10 @@ fn a_stalled_vehicle_is_named_and_the_smallest_eps_is_tight() {
     }
     let room = d.room.as_ref().unwrap();
     let total: f64 = d.blocking.iter().map(|b| b.room_m).sum();
-    assert!((total - room.total_m.unwrap()).abs() < 1e-4, "{total} vs {room:?}");
+    assert!(
+        (total - room.total_m.unwrap()).abs() < 1e-4,
+        "{total} vs {room:?}"
+    );
     check_verdict(&scene, Method::Mta, &po, &d);
     // The elastic solve agrees: no room missing at min_eps, some at 0.9 of it.
     let e = d.eps_search.as_ref().unwrap().min_eps.unwrap();
@@ -211,7 +221,15 @@ fn cli_explain_prints_the_blocking_rows_and_the_eps() {
     let file = dir.join("stalled.json");
     stalled(&synthetic(), 1, 5.3).save(&file).unwrap();
     let f = file.to_str().unwrap();
-    let out = riskcone(&["plan", "--scene", f, "--method", "mta", "--explain", "--json"]);
+    let out = riskcone(&[
+        "plan",
+        "--scene",
+        f,
+        "--method",
+        "mta",
+        "--explain",
+        "--json",
+    ]);
     assert!(
         out.status.success(),
         "{}",

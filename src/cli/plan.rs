@@ -266,7 +266,10 @@ fn print_allocation(r: &IraResult) {
 
 fn print_diagnosis(d: &Diagnosis) {
     if d.feasible {
-        println!("explain         feasible at eps = {}: nothing to explain", d.eps);
+        println!(
+            "explain         feasible at eps = {}: nothing to explain",
+            d.eps
+        );
         return;
     }
     println!("explain         infeasible at eps = {}", d.eps);
@@ -277,6 +280,13 @@ fn print_diagnosis(d: &Diagnosis) {
                 room.status, room.solve_time_s
             ),
             None => println!("room missing    unknown (elastic solve: {})", room.status),
+        }
+        if room.big_m_shortfall_rows > 0 {
+            println!(
+                "big-M too small {} switched-off rows still lack {:.4} m (their M does not \
+                 relax them)",
+                room.big_m_shortfall_rows, room.big_m_shortfall_m
+            );
         }
         if !d.blocking.is_empty() {
             println!("  obstacle  mode  step  face  room (m)");

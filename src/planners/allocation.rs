@@ -87,7 +87,10 @@ impl IraOptions {
             return bad(&format!("alpha = {} must lie in (0, 1)", self.alpha));
         }
         if !(self.rel_tol.is_finite() && self.rel_tol >= 0.0) {
-            return bad(&format!("rel_tol = {} must be finite and >= 0", self.rel_tol));
+            return bad(&format!(
+                "rel_tol = {} must be finite and >= 0",
+                self.rel_tol
+            ));
         }
         if !(self.active_tol > 0.0 && self.active_tol < 1.0) {
             return bad(&format!(
@@ -409,10 +412,7 @@ pub fn reallocate(
 /// The uniform allocation `eps / E` for every (event, mode) of `weights`.
 pub fn uniform_allocation(total: f64, weights: &[Vec<f64>]) -> Vec<Vec<f64>> {
     let n = weights.len().max(1) as f64;
-    weights
-        .iter()
-        .map(|w| vec![total / n; w.len()])
-        .collect()
+    weights.iter().map(|w| vec![total / n; w.len()]).collect()
 }
 
 /// A starting point for `program` from the plan `x_prev` of `prev`: continuous variables by
@@ -662,7 +662,12 @@ fn iterate(
         iteration: 0,
     };
     let Some(mut best_cost) = uniform.cost.filter(|_| !best.x.is_empty()) else {
-        return finish(best, iterations, "the uniform allocation has no plan", uniform);
+        return finish(
+            best,
+            iterations,
+            "the uniform allocation has no plan",
+            uniform,
+        );
     };
     let mut stop = "max iterations";
     for it in 1..=ira.max_iterations {

@@ -37,8 +37,8 @@ use std::time::Instant;
 
 use riskcone_backends::{SolveOptions, Solver, Status};
 use riskcone_dsl::program::{BoundRows, RowOrigin, RowTags, StatementInfo, StatementKind};
-use riskcone_dsl::{ConeProgram, VarKind, VariableInfo};
 use riskcone_dsl::program::{Cone, CscMatrix};
+use riskcone_dsl::{ConeProgram, VarKind, VariableInfo};
 use serde::{Deserialize, Serialize};
 
 use super::{build, default_solver, Method, PlannerError, PlannerOptions};
@@ -208,8 +208,16 @@ pub struct Room {
     pub total_m: Option<f64>,
     /// The solver's lower bound on it (the answer is exact when it meets `total_m`).
     pub bound_m: Option<f64>,
-    /// Every slack above the tolerance, largest first.
+    /// Every slack above the tolerance on a face the elastic plan enforces (its binary is 1,
+    /// or it has none), largest first.
     pub blocking: Vec<Blocking>,
+    /// Slack on rows whose binary is 0: the face is switched off, yet its Big-M is too small
+    /// to relax it (a user or capped M below the row's range at the plan; e.g. the
+    /// n-dimensional mean bound in world coordinates, whose rows exceed the scene's M = 200).
+    /// Counted in `total_m`, not in `blocking`.
+    pub big_m_shortfall_m: f64,
+    /// Rows with such slack.
+    pub big_m_shortfall_rows: usize,
     /// Seconds in the solver.
     pub solve_time_s: f64,
 }
@@ -266,15 +274,29 @@ pub fn elastic_room(
     opts.initial_solution = None;
     let sol = backend.solve(&el.program, &opts)?;
     let mut blocking = Vec::new();
+    let (mut shortfall, mut shortfall_rows) = (0.0, 0);
     let usable = sol.has_point()
         && matches!(
             sol.status,
             Status::Optimal | Status::TimeLimit | Status::NodeLimit
         );
+    // The binary that switches each Big-M row.
+    let mut switch = std::collections::HashMap::new();
+    for g in &planner.program.groups {
+        for (rows, &var) in g.rows.iter().zip(&g.vars) {
+            for &r in rows {
+                switch.insert(r, var);
+            }
+        }
+    }
     if usable {
         for s in &el.slacks {
             let v = sol.x[s.column];
-            if v > room_tol {
+            let off = switch.get(&s.head_row).is_some_and(|&z| sol.x[z] < 0.5);
+            if v > room_tol && off {
+                shortfall += v;
+                shortfall_rows += 1;
+            } else if v > room_tol {
                 blocking.push(Blocking {
                     obstacle: s.tags.obstacle.unwrap_or(0),
                     mode: s.tags.mode.unwrap_or(0),
@@ -291,6 +313,8 @@ pub fn elastic_room(
         total_m: if usable { sol.objective } else { None },
         bound_m: sol.bound,
         blocking,
+        big_m_shortfall_m: shortfall,
+        big_m_shortfall_rows: shortfall_rows,
         solve_time_s: sol.stats.solve_time_s,
     })
 }
@@ -352,14 +376,7 @@ pub fn smallest_feasible_eps(
             None => format!("undecided: {why}"),
         },
     };
-    let mut hi = match feasible_at(
-        scene,
-        method,
-        options,
-        EPS_CEILING,
-        &*backend,
-        &opts.solve,
-    )? {
+    let mut hi = match feasible_at(scene, method, options, EPS_CEILING, &*backend, &opts.solve)? {
         Some(true) => EPS_CEILING,
         Some(false) => {
             return Ok(EpsSearch {
