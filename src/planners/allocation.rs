@@ -259,10 +259,23 @@ pub struct ModeUse {
     pub face: usize,
 }
 
-/// The planner's joint avoidance statement: events, allocation, kind, moments.
-pub fn joint_statement(
-    planner: &Planner,
-) -> Result<(&[AvoidEvent], &[Vec<f64>], RiskKind, Moments), PlannerError> {
+/// The parts of a planner's joint avoidance statement that allocation needs.
+#[derive(Debug, Clone, Copy)]
+pub struct JointStatement<'a> {
+    /// The (obstacle, step) events, in order.
+    pub events: &'a [AvoidEvent],
+    /// Their allocation `eps[e][k]`.
+    pub eps: &'a [Vec<f64>],
+    /// Chance or CVaR.
+    pub kind: RiskKind,
+    /// Trusted or robust moments.
+    pub moments: Moments,
+}
+
+/// The planner's joint avoidance statement.
+///
+/// Errors: the planner's model has none (not one built by [`build_with_allocation`]).
+pub fn joint_statement(planner: &Planner) -> Result<JointStatement<'_>, PlannerError> {
     planner
         .model
         .statements()
@@ -275,7 +288,12 @@ pub fn joint_statement(
                     kind,
                     moments,
                     ..
-                } => Some((events.as_slice(), eps.as_slice(), *kind, *moments)),
+                } => Some(JointStatement {
+                    events,
+                    eps,
+                    kind: *kind,
+                    moments: *moments,
+                }),
                 RiskStatement::Single { .. } => None,
             },
             _ => None,
@@ -285,8 +303,8 @@ pub fn joint_statement(
 
 /// The mode weights `pi_{e,k}` of the planner's events.
 pub fn mode_weights(planner: &Planner) -> Result<Vec<Vec<f64>>, PlannerError> {
-    let (events, ..) = joint_statement(planner)?;
-    Ok(events
+    Ok(joint_statement(planner)?
+        .events
         .iter()
         .map(|e| e.polytope.modes.iter().map(|m| m.weight).collect())
         .collect())
@@ -296,7 +314,12 @@ pub fn mode_weights(planner: &Planner) -> Result<Vec<Vec<f64>>, PlannerError> {
 ///
 /// Errors: see [`RiskInverse::face_eps`].
 pub fn risk_used(planner: &Planner, x: &[f64]) -> Result<Vec<Vec<ModeUse>>, PlannerError> {
-    let (events, _, kind, moments) = joint_statement(planner)?;
+    let JointStatement {
+        events,
+        kind,
+        moments,
+        ..
+    } = joint_statement(planner)?;
     let mut inverse = RiskInverse::new(kind, moments);
     let mut out = Vec::with_capacity(events.len());
     for event in events {
@@ -489,7 +512,12 @@ fn face_uses(
     planner: &Planner,
     x: &[f64],
 ) -> Result<HashMap<(usize, usize, usize), f64>, PlannerError> {
-    let (events, _, kind, moments) = joint_statement(planner)?;
+    let JointStatement {
+        events,
+        kind,
+        moments,
+        ..
+    } = joint_statement(planner)?;
     let mut inverse = RiskInverse::new(kind, moments);
     let mut out = HashMap::new();
     for (e, event) in events.iter().enumerate() {
@@ -623,7 +651,7 @@ fn iterate(
     let eps = scene.risk.epsilon;
     let planner = build_with_allocation(scene, method, options, JointAllocation::Uniform)?;
     let weights = mode_weights(&planner)?;
-    let allocation = joint_statement(&planner)?.1.to_vec();
+    let allocation = joint_statement(&planner)?.eps.to_vec();
     let (uniform, x) = solve_point(&planner, backend, &ira.solve)?;
     let uses = if x.is_empty() {
         Vec::new()
@@ -695,7 +723,7 @@ fn iterate(
             JointAllocation::PerEventMode(next.clone()),
         )?;
         let face_used = face_uses(&best.planner, &best.x)?;
-        let (events, ..) = joint_statement(&planner)?;
+        let events = joint_statement(&planner)?.events;
         let x0 = seed(
             &planner.program,
             &best.planner.program,

@@ -102,10 +102,10 @@ pub fn elastic(program: &ConeProgram) -> ElasticProgram {
     out.a = CscMatrix::from_triplets(m0 + ns, n0 + ns, triplets);
     out.p = CscMatrix::zeros(n0 + ns, n0 + ns);
     out.q = vec![0.0; n0];
-    out.q.extend(std::iter::repeat_n(1.0, ns));
+    out.q.extend(vec![1.0; ns]);
     out.objective_constant = 0.0;
     out.objective_sign = 1.0;
-    out.b.extend(std::iter::repeat_n(0.0, ns));
+    out.b.extend(vec![0.0; ns]);
     if ns > 0 {
         out.cones.push(Cone::Nonnegative(ns));
     }
