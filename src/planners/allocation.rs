@@ -823,6 +823,33 @@ mod tests {
     const CVAR_EPS_AT_GAMMA_2: f64 = 0.057991779570730574;
 
     #[test]
+    fn robust_inverse_makes_the_compilers_row_tight() {
+        // The compiler's own forward form (ModeCone) at the eps the inverse returns is zero at
+        // q: one-dimensional and n-dimensional mean bounds, chance and CVaR, N = 50.
+        use riskcone_dsl::risk::reformulation::ModeCone;
+        use riskcone_dsl::risk::MomentBeta;
+        let g = Gaussian::new(
+            dvector![-1.0, 0.2, 3.0],
+            dmatrix![0.01, 0.0, 0.0; 0.0, 0.01, 0.0; 0.0, 0.0, 0.25],
+        )
+        .unwrap();
+        let q = dvector![8.0, 1.0, 1.0];
+        let beta = MomentBeta::split(1e-3).unwrap();
+        for kind in [RiskKind::Chance, RiskKind::Cvar] {
+            for mean_bound in [MeanBound::OneDim, MeanBound::NDim] {
+                let moments = Moments::Robust { beta, mean_bound };
+                let used = RiskInverse::new(kind, moments)
+                    .face_eps(&g, Some(50), &q)
+                    .unwrap();
+                assert!(used > 1e-6 && used < 0.5, "{kind:?} {mean_bound:?}: {used}");
+                let cone = ModeCone::new("t", &g, Some(50), kind, used, &moments).unwrap();
+                let v = cone.value(&q);
+                assert!(v.abs() < 1e-9, "{kind:?} {mean_bound:?}: {v}");
+            }
+        }
+    }
+
+    #[test]
     fn reallocation_keeps_the_sum_and_moves_risk_to_active() {
         let weights = vec![vec![0.3, 0.7], vec![1.0], vec![0.5, 0.5]];
         let total = 0.05;

@@ -47,6 +47,12 @@ use crate::scene::Scene;
 /// The largest eps the search tries: the cone reformulation needs eps < 0.5.
 pub const EPS_CEILING: f64 = 0.499;
 
+/// `x` with four significant digits (eps spans orders of magnitude).
+fn sig(x: f64) -> String {
+    let digits = (3 - x.abs().log10().floor() as i32).max(0) as usize;
+    format!("{x:.digits$}")
+}
+
 /// One slack of an [`ElasticProgram`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ElasticSlack {
@@ -232,7 +238,7 @@ pub struct EpsSearch {
     pub max_infeasible_eps: Option<f64>,
     /// Feasibility solves made.
     pub solves: usize,
-    /// In words: `eps >= 0.0712 suffices (0.0701 does not)`, `no eps < 0.5 suffices`, ...
+    /// In words: `eps >= 0.07120 suffices (0.07010 does not)`, `no eps < 0.5 suffices`, ...
     pub verdict: String,
 }
 
@@ -372,7 +378,7 @@ pub fn smallest_feasible_eps(
         max_infeasible_eps: Some(lo),
         solves,
         verdict: match hi {
-            Some(h) => format!("eps >= {h:.4} suffices, {lo:.4} does not; {why}"),
+            Some(h) => format!("eps >= {} suffices, {} does not; {why}", sig(h), sig(lo)),
             None => format!("undecided: {why}"),
         },
     };
@@ -409,7 +415,7 @@ pub fn smallest_feasible_eps(
                     lo,
                     Some(hi),
                     solves,
-                    &format!("the solve at eps = {mid:.4} hit a limit"),
+                    &format!("the solve at eps = {} hit a limit", sig(mid)),
                 ))
             }
         }
@@ -418,7 +424,7 @@ pub fn smallest_feasible_eps(
         min_eps: Some(hi),
         max_infeasible_eps: Some(lo),
         solves,
-        verdict: format!("eps >= {hi:.4} suffices ({lo:.4} does not)"),
+        verdict: format!("eps >= {} suffices ({} does not)", sig(hi), sig(lo)),
     })
 }
 
@@ -494,6 +500,13 @@ mod tests {
     use riskcone_dsl::risk::{Delta, RiskSpec};
     use riskcone_dsl::uncertainty::Gaussian;
     use riskcone_dsl::{Model, VecExpr};
+
+    #[test]
+    fn four_significant_digits() {
+        assert_eq!(sig(0.000912345), "0.0009123");
+        assert_eq!(sig(0.0712), "0.07120");
+        assert_eq!(sig(0.499), "0.4990");
+    }
 
     #[test]
     fn elastic_slack_is_the_missing_room() {
