@@ -331,7 +331,13 @@ pub fn build_with_allocation(
     options: &PlannerOptions,
     allocation: JointAllocation,
 ) -> Result<Planner, PlannerError> {
-    build_model(scene, method, options, &ego::initial_state(scene), allocation)
+    build_model(
+        scene,
+        method,
+        options,
+        &ego::initial_state(scene),
+        allocation,
+    )
 }
 
 /// The planner from the ego state `x0` with `allocation`: what [`build`], [`build_from`] and
