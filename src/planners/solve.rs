@@ -57,8 +57,9 @@ pub fn default_solve_options(rel_gap: f64, time_limit: Option<f64>) -> SolveOpti
 }
 
 /// The cores of this machine, at most 4: branch and bound solves that many open nodes at
-/// once (on scene 1, two threads on two cores about halve the time to proven optimality;
-/// beyond four the extra nodes of each batch are mostly wasted on trees this small).
+/// once. On scene 1's small trees the gain is modest (two threads on the 2-core machine:
+/// 35-72 ms wall against 37-83 ms on one); it grows with the tree, and beyond four the extra
+/// nodes of each batch are mostly wasted on trees this small.
 pub fn default_threads() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get().min(4))
 }
