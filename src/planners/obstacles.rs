@@ -8,6 +8,7 @@
 //!   footprint, as deterministic faces (a Gaussian with zero covariance).
 
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 use riskcone_dsl::planning::{delta_samples, Frame, Pose, ScenarioBox};
 use riskcone_dsl::risk::{AvoidEvent, FaceDelta, PolytopeMode, UncertainPolytope};
 use riskcone_dsl::uncertainty::{EstimatedMode, Gaussian};
@@ -105,10 +106,15 @@ pub fn events(
     frame: &Frame,
     q_of: impl Fn(usize) -> VecExpr,
 ) -> Result<Vec<AvoidEvent>, PlannerError> {
-    let mut out = Vec::with_capacity(scene.obstacles.len() * scene.horizon);
-    for j in 0..scene.obstacles.len() {
-        for t in 1..=scene.horizon {
-            let modes = mode_poses(scene, j, t, options.unimodal)?
+    // The faces and moments of every (obstacle, step) are independent: estimate them in
+    // parallel (most of building a planner), then make the events in order.
+    let keys: Vec<(usize, usize)> = (0..scene.obstacles.len())
+        .flat_map(|j| (1..=scene.horizon).map(move |t| (j, t)))
+        .collect();
+    let modes: Vec<Result<Vec<PolytopeMode>, PlannerError>> = keys
+        .par_iter()
+        .map(|&(j, t)| {
+            mode_poses(scene, j, t, options.unimodal)?
                 .into_iter()
                 .map(|(weight, poses)| {
                     let faces = match method {
@@ -117,14 +123,17 @@ pub fn events(
                     };
                     Ok(PolytopeMode { weight, faces })
                 })
-                .collect::<Result<Vec<_>, PlannerError>>()?;
-            out.push(AvoidEvent {
-                obstacle: j,
-                step: t,
-                q: q_of(t),
-                polytope: UncertainPolytope { modes },
-            });
-        }
+                .collect()
+        })
+        .collect();
+    let mut out = Vec::with_capacity(keys.len());
+    for (&(j, t), modes) in keys.iter().zip(modes) {
+        out.push(AvoidEvent {
+            obstacle: j,
+            step: t,
+            q: q_of(t),
+            polytope: UncertainPolytope { modes: modes? },
+        });
     }
     Ok(out)
 }

@@ -239,7 +239,44 @@ pub struct RobustCoefficients {
 }
 
 /// [`robust_gamma`] with its pieces.
+///
+/// The quantiles behind `r1` and `r2` cost tens of microseconds each and a planner asks for
+/// the same `(kind, eps, N, beta)` once per face (128 times on scene 1, a quarter of compiling
+/// a robust planner), so results are remembered per thread; the function stays pure.
 pub fn robust_coefficients(
+    kind: RiskKind,
+    eps: f64,
+    n_samples: usize,
+    beta: MomentBeta,
+) -> Result<RobustCoefficients, ConstantsError> {
+    type Key = (bool, u64, usize, u64, u64);
+    thread_local! {
+        static MEMO: std::cell::RefCell<std::collections::HashMap<Key, RobustCoefficients>> =
+            std::cell::RefCell::new(std::collections::HashMap::new());
+    }
+    let key: Key = (
+        matches!(kind, RiskKind::Chance),
+        eps.to_bits(),
+        n_samples,
+        beta.beta_mean.to_bits(),
+        beta.beta_cov.to_bits(),
+    );
+    if let Some(c) = MEMO.with(|m| m.borrow().get(&key).copied()) {
+        return Ok(c);
+    }
+    let c = compute_robust_coefficients(kind, eps, n_samples, beta)?;
+    MEMO.with(|m| {
+        let mut m = m.borrow_mut();
+        // A bound on the memory, far above what one compile asks for.
+        if m.len() >= 4096 {
+            m.clear();
+        }
+        m.insert(key, c);
+    });
+    Ok(c)
+}
+
+fn compute_robust_coefficients(
     kind: RiskKind,
     eps: f64,
     n_samples: usize,
