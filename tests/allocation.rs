@@ -32,6 +32,9 @@ use riskcone_dsl::planning::{delta_samples, FaceConvention};
 use riskcone_dsl::risk::JointAllocation;
 use statrs::distribution::{ContinuousCDF, Normal};
 
+mod common;
+use common::scene1;
+
 fn synthetic() -> Scene {
     generate(
         4,
@@ -41,21 +44,6 @@ fn synthetic() -> Scene {
         },
     )
     .unwrap()
-}
-
-fn scene1() -> Option<Scene> {
-    let path = Scene::scene1_path();
-    if path.exists() {
-        return Some(Scene::load(&path).unwrap());
-    }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("scene 1 data missing at {} under CI=true", path.display());
-    }
-    eprintln!(
-        "note: {} not found; set RISKCONE_SCENE1 to run the scene-1 tests",
-        path.display()
-    );
-    None
 }
 
 fn ira_options(max_iterations: usize) -> IraOptions {

@@ -24,6 +24,9 @@ use riskcone::scene::Scene;
 use riskcone_dsl::planning::FaceConvention;
 use riskcone_dsl::risk::MeanBound;
 
+mod common;
+use common::scene1;
+
 fn synthetic() -> Scene {
     generate(
         4,
@@ -33,21 +36,6 @@ fn synthetic() -> Scene {
         },
     )
     .unwrap()
-}
-
-fn scene1() -> Option<Scene> {
-    let path = Scene::scene1_path();
-    if path.exists() {
-        return Some(Scene::load(&path).unwrap());
-    }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("scene 1 data missing at {} under CI=true", path.display());
-    }
-    eprintln!(
-        "note: {} not found; set RISKCONE_SCENE1 to run the scene-1 tests",
-        path.display()
-    );
-    None
 }
 
 /// Obstacle `j` stalled at world `(d, 0)` (the synthetic scene's ego frame is the world frame,

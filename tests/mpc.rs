@@ -19,22 +19,9 @@
 use riskcone::mpc::{run, MpcOptions, MpcReport, RecordedSource, SyntheticSource};
 use riskcone::planners::default_solve_options;
 use riskcone::scene::synthetic::SyntheticOptions;
-use riskcone::scene::Scene;
 
-fn scene1() -> Option<Scene> {
-    let path = Scene::scene1_path();
-    if path.exists() {
-        return Some(Scene::load(&path).unwrap());
-    }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("scene 1 data missing at {} under CI=true", path.display());
-    }
-    eprintln!(
-        "note: {} not found; set RISKCONE_SCENE1 to run the scene-1 tests",
-        path.display()
-    );
-    None
-}
+mod common;
+use common::scene1;
 
 fn options(gap: f64) -> MpcOptions {
     let mut solve = default_solve_options(gap, Some(60.0));

@@ -12,20 +12,8 @@ use riskcone::scene::Scene;
 use riskcone_dsl::planning::FaceConvention;
 use riskcone_dsl::risk::MeanBound;
 
-fn scene1() -> Option<Scene> {
-    let path = Scene::scene1_path();
-    if path.exists() {
-        return Some(Scene::load(&path).unwrap());
-    }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("scene 1 data missing at {} under CI=true", path.display());
-    }
-    eprintln!(
-        "note: {} not found; set RISKCONE_SCENE1 to run the scene-1 tests",
-        path.display()
-    );
-    None
-}
+mod common;
+use common::scene1;
 
 /// The paper's Table I, scene 1: cost and VRate (%).
 const PAPER: [(Method, f64, f64); 4] = [
