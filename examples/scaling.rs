@@ -288,7 +288,14 @@ impl Cell {
     fn cells(&self, limit: f64) -> Vec<String> {
         let time = match self.median_time() {
             Some(t) => format!("{} ms", ms(t)),
-            None if self.gaps.is_empty() => "infeasible".to_string(),
+            // Every run that is not proven optimal is proven infeasible: the median over the
+            // optimal ones, or "infeasible" when there are none.
+            None if self.gaps.is_empty() => {
+                let done: Vec<f64> = self.times.iter().flatten().copied().collect();
+                summarize(&done).map_or("infeasible".to_string(), |s| {
+                    format!("{} ms (the optimal runs)", ms(s.median))
+                })
+            }
             None => {
                 let gap =
                     summarize(&self.gaps).map_or("n/a".into(), |s| format!("{:.1e}", s.median));
