@@ -362,17 +362,21 @@ impl RecedingHorizon {
             &self.options.planner,
             &self.state,
         )?;
-        let warm = self.previous.as_ref().map(|prev| {
-            warm::shifted(
-                prev,
-                &planner.program,
-                &planner.trajectory,
-                scene,
-                &predictions.mode_ids,
-                &self.state,
-                self.step,
-            )
-        });
+        let warm = self
+            .previous
+            .as_ref()
+            .map(|prev| {
+                warm::shifted(
+                    prev,
+                    &planner.program,
+                    &planner.trajectory,
+                    scene,
+                    &predictions.mode_ids,
+                    &self.state,
+                    self.step,
+                )
+            })
+            .transpose()?;
         Ok((planner, warm))
     }
 
@@ -471,7 +475,7 @@ impl RecedingHorizon {
                 faces: chosen_faces(program, &sol.x, &predictions.mode_ids, self.step),
             });
         }
-        let next = next_state(scene, &self.state, &input);
+        let next = next_state(scene, &self.state, &input)?;
         self.yaw = ego_pose(scene, &next, self.yaw).yaw;
         self.state = next;
         self.step += 1;

@@ -22,7 +22,8 @@ use std::collections::HashMap;
 use nalgebra::{DMatrix, DVector};
 use riskcone_dsl::{Cone, ConeProgram, Trajectory, VarKind};
 
-use crate::planners::ego::limits;
+use crate::planners::ego::{dynamics_matrices, limits};
+use crate::planners::PlannerError;
 use crate::scene::Scene;
 
 /// What the previous step left for the next: its inputs and face choices, by absolute step.
@@ -81,17 +82,15 @@ pub fn chosen_faces(
     out
 }
 
-fn dynamics(scene: &Scene) -> (DMatrix<f64>, DMatrix<f64>) {
-    let d = &scene.dynamics;
-    (
-        DMatrix::from_fn(4, 4, |r, c| d.a[r][c]),
-        DMatrix::from_fn(4, 2, |r, c| d.b[r][c]),
-    )
+/// `A x + B u` with the scene's dynamics ([`dynamics_matrices`]).
+///
+/// Errors: dynamics that are not 4 states and 2 inputs.
+pub fn next_state(scene: &Scene, x: &[f64; 4], u: &[f64; 2]) -> Result<[f64; 4], PlannerError> {
+    let (a, b) = dynamics_matrices(scene)?;
+    Ok(step_with(&a, &b, x, u))
 }
 
-/// `A x + B u` with the scene's dynamics (4 states, 2 inputs, as the planners require).
-pub fn next_state(scene: &Scene, x: &[f64; 4], u: &[f64; 2]) -> [f64; 4] {
-    let (a, b) = dynamics(scene);
+fn step_with(a: &DMatrix<f64>, b: &DMatrix<f64>, x: &[f64; 4], u: &[f64; 2]) -> [f64; 4] {
     let n = a * DVector::from_row_slice(x) + b * DVector::from_row_slice(u);
     [n[0], n[1], n[2], n[3]]
 }
@@ -139,6 +138,8 @@ fn cone_violation(cone: &Cone, block: &[f64]) -> f64 {
 
 /// The warm start for `program` (built on `scene` from state `x0` at absolute step `step`,
 /// with handles `trajectory` and mode identities `mode_ids`) from the previous plan.
+///
+/// Errors: the scene's dynamics are not 4 states and 2 inputs.
 pub fn shifted(
     previous: &PreviousPlan,
     program: &ConeProgram,
@@ -147,9 +148,10 @@ pub fn shifted(
     mode_ids: &[Vec<usize>],
     x0: &[f64; 4],
     step: usize,
-) -> WarmStart {
+) -> Result<WarmStart, PlannerError> {
     let horizon = trajectory.horizon();
     let [(hv, hvb), (hu, hub)] = limits(&scene.coupled_limits);
+    let (a, b) = dynamics_matrices(scene)?;
     // Inputs from the previous plan at absolute steps step..step+T, extended past its end.
     let mut inputs: Vec<[f64; 2]> = Vec::with_capacity(horizon);
     let mut appended = 0;
@@ -168,7 +170,7 @@ pub fn shifted(
                     .copied()
                     .or_else(|| previous.inputs.last().copied())
                     .unwrap_or([0.0, 0.0]);
-                let v = next_state(scene, &state, &last);
+                let v = step_with(&a, &b, &state, &last);
                 if inside(&hv, &hvb, &[v[2], v[3]]) && inside(&hu, &hub, &last) {
                     last
                 } else {
@@ -176,7 +178,7 @@ pub fn shifted(
                 }
             }
         };
-        state = next_state(scene, &state, &u);
+        state = step_with(&a, &b, &state, &u);
         inputs.push(u);
         states.push(state);
     }
@@ -254,13 +256,13 @@ pub fn shifted(
             x[c] = v.lower;
         }
     }
-    WarmStart {
+    Ok(WarmStart {
         x,
         inputs,
         faces_shifted: shifted_faces,
         faces_guessed: guessed,
         inputs_appended: appended,
-    }
+    })
 }
 
 #[cfg(test)]
@@ -293,7 +295,7 @@ mod tests {
         let u = braking_input(&scene, &[0.0, 0.0, 8.0, 0.0]);
         assert!((u[0] + 10.0).abs() < 1e-6, "{u:?}");
         // Dynamics by hand: px' = px + 0.5 vx + 0.125 ux, vx' = vx + 0.5 ux.
-        let n = next_state(&scene, &[1.0, 2.0, 3.0, 1.0], &[2.0, -1.0]);
+        let n = next_state(&scene, &[1.0, 2.0, 3.0, 1.0], &[2.0, -1.0]).unwrap();
         assert_eq!(n, [1.0 + 1.5 + 0.25, 2.0 + 0.5 - 0.125, 4.0, 0.5]);
     }
 }

@@ -37,6 +37,31 @@ pub fn initial_state(scene: &Scene) -> [f64; 4] {
     [0.0, 0.0, scene.ego.v0, 0.0]
 }
 
+/// The scene's `A` (4 x 4) and `B` (4 x 2) as matrices, state `(px, py, vx, vy)`, input
+/// `(ux, uy)`.
+///
+/// Errors: dynamics of another shape.
+pub fn dynamics_matrices(scene: &Scene) -> Result<(DMatrix<f64>, DMatrix<f64>), PlannerError> {
+    let d = &scene.dynamics;
+    if d.a.len() != 4
+        || d.a.iter().any(|r| r.len() != 4)
+        || d.b.len() != 4
+        || d.b.iter().any(|r| r.len() != 2)
+    {
+        return Err(PlannerError::Dynamics(format!(
+            "expected A 4 x 4 and B 4 x 2 (state px, py, vx, vy; input ux, uy), got A {} rows, \
+             B {} x {}",
+            d.a.len(),
+            d.b.len(),
+            d.b.first().map_or(0, Vec::len)
+        )));
+    }
+    Ok((
+        DMatrix::from_fn(4, 4, |r, c| d.a[r][c]),
+        DMatrix::from_fn(4, 2, |r, c| d.b[r][c]),
+    ))
+}
+
 /// [`add_ego`] from the ego-frame state `x0 = (px, py, vx, vy)` instead of the scene's start
 /// (for receding-horizon planning, where the ego has moved on).
 ///
@@ -46,18 +71,7 @@ pub fn add_ego_from(
     scene: &Scene,
     x0: &[f64; 4],
 ) -> Result<Trajectory, PlannerError> {
-    let d = &scene.dynamics;
-    if d.a.len() != 4 || d.b.len() != 4 || d.b.iter().any(|r| r.len() != 2) {
-        return Err(PlannerError::Dynamics(format!(
-            "expected A 4 x 4 and B 4 x 2 (state px, py, vx, vy; input ux, uy), got A {} rows, \
-             B {} x {}",
-            d.a.len(),
-            d.b.len(),
-            d.b.first().map_or(0, Vec::len)
-        )));
-    }
-    let a = DMatrix::from_fn(4, 4, |r, c| d.a[r][c]);
-    let b = DMatrix::from_fn(4, 2, |r, c| d.b[r][c]);
+    let (a, b) = dynamics_matrices(scene)?;
     let dynamics = Dynamics::lti(a, b)?;
     let x0 = DVector::from_row_slice(x0);
     let traj = model.add_dynamics("x", "u", &dynamics, &x0, scene.horizon)?;
