@@ -33,7 +33,7 @@ use riskcone_dsl::risk::JointAllocation;
 use statrs::distribution::{ContinuousCDF, Normal};
 
 mod common;
-use common::scene1;
+use common::{riskcone, scene1};
 
 fn synthetic() -> Scene {
     generate(
@@ -334,13 +334,6 @@ fn iterative_allocation_on_scene_1() {
         .flatten()
         .fold(f64::NEG_INFINITY, |a, &b| a.max(b));
     assert!(worst <= 1e-5, "a row is violated by {worst}");
-}
-
-fn riskcone(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_riskcone"))
-        .args(args)
-        .output()
-        .expect("runs")
 }
 
 #[test]

@@ -2,14 +2,8 @@
 //! Reference values: scipy.stats 1.17 (f.ppf, chi2.ppf, norm.ppf/pdf) for N = 1751,
 //! beta = 1e-3 split, eps = 0.05, dim = 3.
 
-use std::process::Command;
-
-fn riskcone(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_riskcone"))
-        .args(args)
-        .output()
-        .expect("runs")
-}
+mod common;
+use common::riskcone;
 
 #[test]
 fn bounds_json_matches_scipy() {

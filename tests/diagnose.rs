@@ -25,7 +25,7 @@ use riskcone_dsl::planning::FaceConvention;
 use riskcone_dsl::risk::MeanBound;
 
 mod common;
-use common::scene1;
+use common::{riskcone, scene1};
 
 fn synthetic() -> Scene {
     generate(
@@ -193,13 +193,6 @@ fn scene_1_footprints_and_nd_bound() {
         }
         check_verdict(&scene, method, &po, &d);
     }
-}
-
-fn riskcone(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_riskcone"))
-        .args(args)
-        .output()
-        .expect("runs")
 }
 
 #[test]

@@ -18,6 +18,9 @@ use riskcone::scene::Scene;
 use riskcone_dsl::planning::{delta_samples, ScenarioBox};
 use riskcone_dsl::risk::MeanBound;
 
+mod common;
+use common::riskcone;
+
 fn scene() -> Scene {
     generate(
         4,
@@ -168,13 +171,6 @@ fn every_planner_solves_and_keeps_its_promise() {
             }
         }
     }
-}
-
-fn riskcone(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_riskcone"))
-        .args(args)
-        .output()
-        .expect("runs")
 }
 
 #[test]

@@ -1,4 +1,6 @@
 //! Helpers shared by the integration tests (a `tests/common/` module is not a test target).
+// Each test crate uses some of these helpers, not all.
+#![allow(dead_code)]
 
 use riskcone::scene::Scene;
 
@@ -17,4 +19,12 @@ pub fn scene1() -> Option<Scene> {
         path.display()
     );
     None
+}
+
+/// Run the `riskcone` binary with `args`.
+pub fn riskcone(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_riskcone"))
+        .args(args)
+        .output()
+        .expect("runs")
 }
