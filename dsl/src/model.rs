@@ -314,6 +314,42 @@ impl Model {
         self.objective = Some((ObjectiveSense::Maximize, objective.into()));
     }
 
+    /// Keep only the points whose objective is at least as good as `u` (at most `u` when
+    /// minimising, at least `u` when maximising), as a second-order cone statement
+    /// ([`QuadExpr::leq`]).
+    ///
+    /// With a known feasible point of value `u` (a warm start, an earlier plan) every optimum
+    /// survives, and the compiler proves its Big-M constants and presolves over the smaller
+    /// convex part: smaller constants, and avoidance groups the better points cannot reach are
+    /// dropped with their binaries. Without such a point the model may become infeasible.
+    ///
+    /// ```
+    /// use riskcone_dsl::Model;
+    /// let mut m = Model::new();
+    /// let x = m.add_bounded("x", -5.0, 5.0).unwrap();
+    /// m.minimize(riskcone_dsl::AffExpr::from(x).square() - 2.0 * x); // (x - 1)^2 - 1
+    /// m.add_objective_cutoff(3.0).unwrap(); // x in [-1, 3]
+    /// let p = m.compile().unwrap();
+    /// assert!(p.max_violation(&[3.0 - 1e-9]) < 1e-6);
+    /// assert!(p.max_violation(&[3.5]) > 0.1);
+    /// ```
+    ///
+    /// Errors: no objective set yet, a non-finite `u`, an objective that is not convex.
+    pub fn add_objective_cutoff(&mut self, u: f64) -> Result<StatementId, ModelError> {
+        let (sense, objective) = self
+            .objective
+            .clone()
+            .ok_or_else(|| ModelError::NotConvex {
+                what: "objective cutoff".into(),
+                why: "the model has no objective yet".into(),
+            })?;
+        let c = match sense {
+            ObjectiveSense::Minimize => objective.leq(u)?,
+            ObjectiveSense::Maximize => (-objective).leq(-u)?,
+        };
+        self.add_named("objective cutoff", c)
+    }
+
     /// The objective, if one was set.
     pub fn objective(&self) -> Option<&(ObjectiveSense, QuadExpr)> {
         self.objective.as_ref()

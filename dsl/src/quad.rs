@@ -84,6 +84,71 @@ impl QuadExpr {
                 .sum::<f64>()
     }
 
+    /// The convex constraint `self <= u` as a second-order cone: with `self = x'Qx + a(x)` and
+    /// `Q = L L'` (checked positive semidefinite), `||L'x||^2 <= t` for `t = u - a(x)`, written
+    /// `||(L'x, (t - 1)/2)|| <= (t + 1)/2`.
+    ///
+    /// ```
+    /// use riskcone_dsl::{Model, AffExpr};
+    /// let mut m = Model::new();
+    /// let x = m.add_var("x").unwrap();
+    /// let y = m.add_var("y").unwrap();
+    /// // (x - 1)^2 + y^2 <= 4, the disc of radius 2 about (1, 0).
+    /// let disc = (AffExpr::from(x) - 1.0).square() + AffExpr::from(y).square();
+    /// m.add(disc.leq(4.0).unwrap()).unwrap();
+    /// m.minimize(x * 1.0);
+    /// let p = m.compile().unwrap();
+    /// assert!(p.max_violation(&[-1.0 + 1e-9, 0.0]) < 1e-6);
+    /// assert!(p.max_violation(&[-1.1, 0.0]) > 1e-2);
+    /// // Not convex: an error, not a wrong cone.
+    /// let saddle = AffExpr::from(x).square() - AffExpr::from(y).square();
+    /// assert!(saddle.leq(1.0).is_err());
+    /// ```
+    ///
+    /// Errors: a non-finite `u` or coefficient, a quadratic part that is not convex.
+    pub fn leq(&self, u: f64) -> Result<crate::Constraint, ModelError> {
+        let what = "quadratic constraint";
+        if !u.is_finite() || self.quad.iter().any(|t| !t.2.is_finite()) {
+            return Err(ModelError::NonFinite { what: what.into() });
+        }
+        let mut vars: Vec<Var> = self.quad.iter().flat_map(|t| [t.0, t.1]).collect();
+        vars.sort_by_key(|v| v.index);
+        vars.dedup_by_key(|v| v.index);
+        let k = vars.len();
+        let at = |v: &Var| vars.iter().position(|w| w.index == v.index).unwrap_or(0);
+        let mut q = DMatrix::zeros(k, k);
+        for (a, b, c) in &self.quad {
+            let (i, j) = (at(a), at(b));
+            q[(i, j)] += 0.5 * c;
+            q[(j, i)] += 0.5 * c;
+        }
+        let l = if k == 0 {
+            DMatrix::zeros(0, 0)
+        } else {
+            crate::uncertainty::factor_psd(&q).map_err(|e| ModelError::NotConvex {
+                what: what.into(),
+                why: e.to_string(),
+            })?
+        };
+        // w = L'x: one entry per column of L.
+        let mut w: Vec<AffExpr> = Vec::with_capacity(l.ncols() + 1);
+        for c in 0..l.ncols() {
+            let mut e = AffExpr::from(0.0);
+            for (i, v) in vars.iter().enumerate() {
+                if l[(i, c)] != 0.0 {
+                    e += AffExpr::from(*v) * l[(i, c)];
+                }
+            }
+            w.push(e);
+        }
+        let t = AffExpr::from(u) - &self.affine;
+        w.push((t.clone() - 1.0) * 0.5);
+        Ok(crate::Constraint::SecondOrderCone {
+            t: (t + 1.0) * 0.5,
+            x: w,
+        })
+    }
+
     fn scale(mut self, k: f64) -> Self {
         for t in &mut self.quad {
             t.2 *= k;
@@ -217,7 +282,7 @@ impl std::iter::Sum<QuadExpr> for QuadExpr {
 
 #[cfg(test)]
 mod tests {
-
+    use super::QuadExpr;
     use crate::Model;
 
     #[test]
@@ -227,5 +292,40 @@ mod tests {
         let q = (x * 2.0 + 1.0).square();
         // (2x+1)^2 at x = 3 is 49
         assert_eq!(q.eval(&[3.0]), 49.0);
+    }
+
+    #[test]
+    fn the_cone_of_leq_holds_exactly_where_the_quadratic_is_below_u() {
+        // f = x^2 + xy + y^2 - x + 0.5 (Q = [1 .5; .5 1], PSD), f <= 2; and a rank-one
+        // f = (x + 2y)^2 + y <= 1. Compared with f evaluated directly on a grid.
+        let mut m = Model::new();
+        let x = m.add_var("x").unwrap();
+        let y = m.add_var("y").unwrap();
+        let (ax, ay) = (crate::AffExpr::from(x), crate::AffExpr::from(y));
+        let f1 = ax.square() + QuadExpr::product(&ax, &ay) + ay.square() - &ax + 0.5;
+        let f2 = (ax.clone() + ay.clone() * 2.0).square() + &ay;
+        for (f, u) in [(f1, 2.0), (f2, 1.0)] {
+            let mut m2 = m.clone();
+            m2.add(f.leq(u).unwrap()).unwrap();
+            m2.minimize(x * 0.0);
+            let p = m2.compile().unwrap();
+            let mut checked = 0;
+            for i in -30..=30 {
+                for j in -30..=30 {
+                    let pt = [0.1 * f64::from(i), 0.1 * f64::from(j)];
+                    let value = f.eval(&pt);
+                    if (value - u).abs() < 1e-3 {
+                        continue;
+                    }
+                    let inside = p.max_violation(&pt) <= 1e-9;
+                    assert_eq!(inside, value <= u, "{pt:?}: f = {value}");
+                    checked += 1;
+                }
+            }
+            assert!(checked > 3000);
+        }
+        let bad = crate::AffExpr::from(x).square() * -1.0;
+        assert!(bad.leq(0.0).is_err());
+        assert!(crate::AffExpr::from(x).square().leq(f64::NAN).is_err());
     }
 }

@@ -61,6 +61,11 @@ impl BoundOracleFactory for IntervalBounds {
 }
 
 /// Propagate variable bounds through the zero and nonnegative rows of `p`.
+///
+/// Each sweep first combines pairs of two-variable rows on the same two variables so that one
+/// variable cancels (Fourier-Motzkin on pairs: the authors' diamond limits bound each velocity
+/// only jointly, `v_y - s v_x <= 0` with `v_y + s v_x <= b` gives `v_y <= b / 2`), then
+/// tightens every variable from each row in turn.
 pub fn propagate(p: &ConeProgram, sweeps: usize) -> VariableIntervals {
     let mut lower: Vec<f64> = p.variables.iter().map(|v| v.lower).collect();
     let mut upper: Vec<f64> = p.variables.iter().map(|v| v.upper).collect();
@@ -76,8 +81,9 @@ pub fn propagate(p: &ConeProgram, sweeps: usize) -> VariableIntervals {
         }
         start += cone.dim();
     }
+    let pairs = two_variable_rows(&rows, &linear, &p.b);
     for _ in 0..sweeps {
-        let mut changed = false;
+        let mut changed = eliminate_pairs(&pairs, &mut lower, &mut upper);
         for &(r, equality) in &linear {
             let row = &rows[r];
             let b = p.b[r];
@@ -132,11 +138,111 @@ pub fn propagate(p: &ConeProgram, sweeps: usize) -> VariableIntervals {
     VariableIntervals { lower, upper }
 }
 
+/// A row `a_0 x_j0 + a_1 x_j1 <= b` (an equality gives two such rows).
+#[derive(Clone, Copy, Debug)]
+struct PairRow {
+    j: [usize; 2],
+    a: [f64; 2],
+    b: f64,
+}
+
+/// The two-variable rows of the linear part, grouped by their pair of columns.
+fn two_variable_rows(
+    rows: &[Vec<(usize, f64)>],
+    linear: &[(usize, bool)],
+    b: &[f64],
+) -> Vec<Vec<PairRow>> {
+    let mut by_pair: std::collections::BTreeMap<[usize; 2], Vec<PairRow>> = Default::default();
+    for &(r, equality) in linear {
+        let row = &rows[r];
+        if row.len() != 2 || row[0].0 == row[1].0 {
+            continue;
+        }
+        let ((j0, a0), (j1, a1)) = (row[0], row[1]);
+        let (j, a) = if j0 < j1 {
+            ([j0, j1], [a0, a1])
+        } else {
+            ([j1, j0], [a1, a0])
+        };
+        let group = by_pair.entry(j).or_default();
+        group.push(PairRow { j, a, b: b[r] });
+        if equality {
+            group.push(PairRow {
+                j,
+                a: [-a[0], -a[1]],
+                b: -b[r],
+            });
+        }
+    }
+    by_pair.into_values().filter(|g| g.len() > 1).collect()
+}
+
+/// For every two rows on the same pair whose coefficients of one variable have opposite signs,
+/// the positive combination that cancels it bounds the other; true when a bound moved.
+fn eliminate_pairs(pairs: &[Vec<PairRow>], lower: &mut [f64], upper: &mut [f64]) -> bool {
+    let mut changed = false;
+    for group in pairs {
+        for (i, r) in group.iter().enumerate() {
+            for s in &group[i + 1..] {
+                for cancel in 0..2 {
+                    let keep = 1 - cancel;
+                    let (ar, as_) = (r.a[cancel], s.a[cancel]);
+                    if ar * as_ >= 0.0 {
+                        continue;
+                    }
+                    // |as_| r + |ar| s: the `cancel` variable drops out.
+                    let (lr, ls) = (as_.abs(), ar.abs());
+                    let coef = lr * r.a[keep] + ls * s.a[keep];
+                    let rhs = lr * r.b + ls * s.b;
+                    // Cancellation leaves round-off, not a coefficient.
+                    let scale = lr * r.a[keep].abs() + ls * s.a[keep].abs();
+                    if coef.abs() <= 1e-12 * scale || !rhs.is_finite() {
+                        continue;
+                    }
+                    let bound = rhs / coef;
+                    let j = r.j[keep];
+                    let slack = 1e-12 * (1.0 + bound.abs());
+                    if coef > 0.0 && bound < upper[j] - slack {
+                        upper[j] = bound + slack;
+                        changed = true;
+                    } else if coef < 0.0 && bound > lower[j] + slack {
+                        lower[j] = bound - slack;
+                        changed = true;
+                    }
+                }
+            }
+        }
+    }
+    changed
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::{Constraint, Dynamics, Model};
     use nalgebra::{dmatrix, dvector};
+
+    #[test]
+    fn pairs_of_rows_bound_the_diamond() {
+        // |y| <= x/2 and |y| <= 2 - x/2: no row bounds a variable alone; the diamond's
+        // vertices (0, 0), (2, +-1), (4, 0) give x in [0, 4], y in [-1, 1].
+        let mut m = Model::new();
+        let v = m.add_vector("v", 2).unwrap();
+        let h = dmatrix![-0.5, 1.0; -0.5, -1.0; 0.5, 1.0; 0.5, -1.0];
+        m.add(Constraint::polytope(&h, &v.expr(), &dvector![0.0, 0.0, 2.0, 2.0]).unwrap())
+            .unwrap();
+        let p = m.compile().unwrap();
+        let iv = propagate(&p, 30);
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+        assert!(close(iv.lower[0], 0.0) && close(iv.upper[0], 4.0), "{iv:?}");
+        assert!(
+            close(iv.lower[1], -1.0) && close(iv.upper[1], 1.0),
+            "{iv:?}"
+        );
+        // Valid: never inside the true interval.
+        assert!(iv.lower[0] <= 0.0 && iv.upper[0] >= 4.0);
+        assert!(iv.lower[1] <= -1.0 && iv.upper[1] >= 1.0);
+    }
 
     #[test]
     fn bounds_propagate_through_dynamics() {
