@@ -15,7 +15,7 @@ use std::cell::RefCell;
 use std::collections::HashMap;
 
 /// An expression's terms as `(column, coefficient bits)`, the cache key.
-type ExprKey = Vec<(usize, u64)>;
+pub(crate) type ExprKey = Vec<(usize, u64)>;
 
 /// Builds an [`LpOracle`] (pass it to `Model::compile_with`).
 #[derive(Clone, Copy, Debug, Default)]
@@ -30,48 +30,78 @@ pub struct LpOracle {
 
 impl BoundOracleFactory for LpBounds {
     fn build(&self, convex: &ConeProgram) -> Result<Box<dyn BoundOracle>, ModelError> {
-        let fail = |why: String| ModelError::InvalidRisk {
-            what: "bounds for Big-M (LpBounds)".into(),
-            why,
-        };
-        let options = SolveOptions {
-            feas_tol: 1e-9,
-            ..SolveOptions::default()
-        };
-        let settings = clarabel_settings(&options, false).map_err(|e| fail(e.to_string()))?;
-        let p = to_clarabel_csc(&riskcone_dsl::CscMatrix::zeros(convex.n, convex.n));
-        let a = to_clarabel_csc(&convex.a);
-        let cones = to_clarabel_cones(&convex.cones);
-        let q = vec![0.0; convex.n];
-        let solver = DefaultSolver::new(&p, &q, &a, &convex.b, &cones, settings)
-            .map_err(|e| fail(e.to_string()))?;
         Ok(Box::new(LpOracle {
-            solver: RefCell::new(solver),
+            solver: RefCell::new(lp_solver(convex)?),
             n: convex.n,
             cache: RefCell::new(HashMap::new()),
         }))
     }
 }
 
+/// The error of a bound oracle that cannot be set up.
+fn oracle_error(why: String) -> ModelError {
+    ModelError::InvalidRisk {
+        what: "bounds for Big-M (LpBounds)".into(),
+        why,
+    }
+}
+
+/// A Clarabel solver for `min q'x` over the convex program, `q` to be set by `update_q`
+/// (presolve off, structural zeros kept, so updates are allowed).
+pub(crate) fn lp_solver(convex: &ConeProgram) -> Result<DefaultSolver<f64>, ModelError> {
+    let options = SolveOptions {
+        feas_tol: 1e-9,
+        ..SolveOptions::default()
+    };
+    let settings = clarabel_settings(&options, false).map_err(|e| oracle_error(e.to_string()))?;
+    let p = to_clarabel_csc(&riskcone_dsl::CscMatrix::zeros(convex.n, convex.n));
+    let a = to_clarabel_csc(&convex.a);
+    let cones = to_clarabel_cones(&convex.cones);
+    let q = vec![0.0; convex.n];
+    DefaultSolver::new(&p, &q, &a, &convex.b, &cones, settings)
+        .map_err(|e| oracle_error(e.to_string()))
+}
+
+/// `min c'x` over the convex set by `solver`: the primal value stepped back by the
+/// interior-point accuracy (so that it stays a valid lower bound), and the dual `z`
+/// (`A'z + c = 0`, `z` in the dual cone, to solver accuracy). `None` when unbounded, infeasible
+/// or failed.
+pub(crate) fn lp_minimum<'s>(
+    solver: &'s mut DefaultSolver<f64>,
+    c: &[f64],
+) -> Option<(f64, &'s [f64])> {
+    solver.update_q(&c.to_vec()).ok()?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {
+            let x = &solver.solution.x;
+            let v: f64 = c.iter().zip(x).map(|(a, b)| a * b).sum();
+            Some((v - 1e-6 * (1.0 + v.abs()), &solver.solution.z))
+        }
+        _ => None,
+    }
+}
+
+/// An expression's terms as a cache key and a dense cost vector over `n` columns; `None` when
+/// it has a column outside the program.
+pub(crate) fn dense_terms(e: &AffExpr, n: usize) -> Option<(ExprKey, Vec<f64>)> {
+    let mut c = vec![0.0; n];
+    let mut key = Vec::with_capacity(e.terms().len());
+    for (v, k) in e.terms() {
+        if v.index() >= n {
+            return None;
+        }
+        c[v.index()] = *k;
+        key.push((v.index(), k.to_bits()));
+    }
+    Some((key, c))
+}
+
 impl LpOracle {
     /// `min c'x` over the convex set (`-inf` when unbounded or when the solve fails, so the
-    /// answer is always a valid bound).
+    /// answer is always a valid bound; an infeasible convex part makes every bound vacuous).
     fn minimise(&self, c: &[f64]) -> f64 {
-        let mut solver = self.solver.borrow_mut();
-        if solver.update_q(&c.to_vec()).is_err() {
-            return f64::NEG_INFINITY;
-        }
-        solver.solve();
-        match solver.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {
-                let x = &solver.solution.x;
-                let v: f64 = c.iter().zip(x).map(|(a, b)| a * b).sum();
-                // Interior-point accuracy: step back a little so the bound stays valid.
-                v - 1e-6 * (1.0 + v.abs())
-            }
-            // Infeasible convex part: every bound is vacuous; report none.
-            _ => f64::NEG_INFINITY,
-        }
+        lp_minimum(&mut self.solver.borrow_mut(), c).map_or(f64::NEG_INFINITY, |(v, _)| v)
     }
 }
 
@@ -81,20 +111,11 @@ impl BoundOracle for LpOracle {
         if e.terms().is_empty() {
             return (e.constant(), e.constant());
         }
-        let key: ExprKey = e
-            .terms()
-            .iter()
-            .map(|(v, c)| (v.index(), c.to_bits()))
-            .collect();
+        let Some((key, c)) = dense_terms(&e, self.n) else {
+            return (f64::NEG_INFINITY, f64::INFINITY);
+        };
         if let Some(&(lo, hi)) = self.cache.borrow().get(&key) {
             return (lo + e.constant(), hi + e.constant());
-        }
-        let mut c = vec![0.0; self.n];
-        for (v, k) in e.terms() {
-            if v.index() >= self.n {
-                return (f64::NEG_INFINITY, f64::INFINITY);
-            }
-            c[v.index()] = *k;
         }
         let lo = self.minimise(&c);
         let neg: Vec<f64> = c.iter().map(|v| -v).collect();
@@ -114,8 +135,8 @@ mod tests {
     #[test]
     fn lp_bounds_see_coupled_limits_that_intervals_miss() {
         // The diamond of the paper's limits, |y| <= x/2 and |y| <= 2 - x/2: x in [0, 4],
-        // y in [-1, 1]. Every row has two unbounded variables, so interval propagation proves
-        // nothing; the LP gives the exact intervals.
+        // y in [-1, 1]. The LP gives the exact intervals; intervals (even with pairs of rows
+        // combined) only bound each variable alone, so they miss the coupling in x + 2y.
         let mut m = Model::new();
         let v = m.add_vector("v", 2).unwrap();
         let h = dmatrix![-0.5, 1.0; -0.5, -1.0; 0.5, 1.0; 0.5, -1.0];
@@ -134,7 +155,12 @@ mod tests {
             (lo - 1.0).abs() < 1e-4 && (hi - 9.0).abs() < 1e-4,
             "{lo} {hi}"
         );
+        // x + 2y is largest at the vertices (2, 1) and (4, 0): 4. The box [0, 4] x [-1, 1]
+        // allows 6.
+        let coupled = AffExpr::from(v[0]) + AffExpr::from(v[1]) * 2.0;
+        let (_, hi) = lp.bounds(&coupled);
+        assert!((hi - 4.0).abs() < 1e-4 && hi >= 4.0, "{hi}");
         let iv = IntervalBounds.build(&p).unwrap();
-        assert_eq!(iv.bounds(&AffExpr::from(v[1])).1, f64::INFINITY);
+        assert!((iv.bounds(&coupled).1 - 6.0).abs() < 1e-6);
     }
 }

@@ -10,6 +10,7 @@ pub mod bounds;
 pub mod clarabel_backend;
 pub mod enumerate;
 pub mod error;
+pub mod reused_bounds;
 pub mod solution;
 pub mod solver;
 
@@ -18,5 +19,6 @@ pub use bounds::LpBounds;
 pub use clarabel_backend::Clarabel;
 pub use enumerate::Enumerate;
 pub use error::SolverError;
+pub use reused_bounds::{ReuseStats, ReusedLpBounds};
 pub use solution::{Progress, Solution, SolveStats, Status};
-pub use solver::{Capabilities, SolveOptions, Solver};
+pub use solver::{Capabilities, SolveOptions, Solver, StartEffort};

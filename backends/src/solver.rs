@@ -40,6 +40,9 @@ pub struct SolveOptions {
     /// A starting point (e.g. the previous plan shifted by one step); backends that can use
     /// one as an incumbent do (default: none).
     pub initial_solution: Option<Vec<f64>>,
+    /// How much work branch and bound spends on `initial_solution` (default
+    /// [`StartEffort::SolveFixed`]).
+    pub start_effort: StartEffort,
     /// Worker threads for backends that search in parallel (default 1).
     pub threads: usize,
 }
@@ -56,9 +59,23 @@ impl Default for SolveOptions {
             int_tol: 1e-6,
             relax_integers: false,
             initial_solution: None,
+            start_effort: StartEffort::SolveFixed,
             threads: 1,
         }
     }
+}
+
+/// What branch and bound does with [`SolveOptions::initial_solution`] (CPLEX's MIP start
+/// effort levels `CheckFeas` and `SolveFixed`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum StartEffort {
+    /// Take the point as it is when it is feasible within
+    /// [`POINT_FEAS_TOL`](crate::bnb::POINT_FEAS_TOL): for a point that is already the best
+    /// for its integer values (one solve saved).
+    CheckFeasibility,
+    /// Also solve with its integers fixed at their values and keep the better point.
+    #[default]
+    SolveFixed,
 }
 
 impl SolveOptions {

@@ -8,6 +8,7 @@ use super::branching::fractionality;
 use super::evaluate::{Candidate, Context, Worker};
 use super::relaxation::RelaxationSession;
 use crate::error::SolverError;
+use crate::solver::StartEffort;
 
 /// Largest constraint violation ([`ConeProgram::max_violation`]) at which a supplied point
 /// is accepted as it is.
@@ -18,7 +19,8 @@ pub const POINT_FEAS_TOL: f64 = 1e-6;
 /// An incumbent from a supplied point `x0`, when its integers are integral (within
 /// `int_tol`) and inside their bounds: the better of `x0` itself (if it is feasible within
 /// [`POINT_FEAS_TOL`]) and the solve with the integers fixed at `x0`'s values (which finds
-/// the best continuous part for that assignment).
+/// the best continuous part for that assignment); only the former with
+/// [`StartEffort::CheckFeasibility`].
 pub(crate) fn initial_incumbent<S: RelaxationSession>(
     worker: &mut Worker<S>,
     ctx: &Context<'_>,
@@ -51,5 +53,8 @@ pub(crate) fn initial_incumbent<S: RelaxationSession>(
     }
     let as_given = (program.max_violation(&rounded) <= POINT_FEAS_TOL)
         .then(|| Candidate::at(program, rounded));
+    if ctx.options.start_effort == StartEffort::CheckFeasibility {
+        return Ok(as_given);
+    }
     Ok(Candidate::better(as_given, worker.fix_solve(ctx)))
 }

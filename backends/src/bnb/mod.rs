@@ -190,7 +190,7 @@ impl<S: Relaxation> Solver for BranchAndBound<S> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{Enumerate, SolveOptions, Status};
+    use crate::{Enumerate, SolveOptions, StartEffort, Status};
     use riskcone_dsl::{Model, Var};
     use std::sync::atomic::{AtomicU64, Ordering};
     use std::time::Instant;
@@ -361,6 +361,42 @@ mod tests {
             BranchAndBound::new().solve(&p, &bad),
             Err(SolverError::InvalidOptions(_))
         ));
+    }
+
+    #[test]
+    fn start_effort_decides_whether_the_start_is_completed() {
+        // min (x - 1.5)^2 + k, x in [-3, 3], k integer in [0, 3], x + k >= 1. The start
+        // (x = 0, k = 1) is feasible with value 2.25 + 1 by hand; with k fixed at 1 the best x
+        // is 1.5, value 1. No node is solved (node limit 0), so the incumbent is the start's.
+        let mut m = Model::new();
+        let x = m.add_bounded("x", -3.0, 3.0).unwrap();
+        let k = m.add_integer("k", 0.0, 3.0).unwrap();
+        m.add((x + k).geq(1.0)).unwrap();
+        m.minimize((x - 1.5).square() + k);
+        let p = m.compile().unwrap();
+        let mut start = vec![0.0; p.n];
+        start[k.index()] = 1.0;
+        let run = |effort: StartEffort, start: &[f64]| {
+            let o = SolveOptions {
+                initial_solution: Some(start.to_vec()),
+                start_effort: effort,
+                node_limit: Some(0),
+                ..SolveOptions::default()
+            };
+            BranchAndBound::new().solve(&p, &o).unwrap()
+        };
+        let fixed = run(StartEffort::SolveFixed, &start);
+        assert!((fixed.objective.unwrap() - 1.0).abs() < 1e-6);
+        let checked = run(StartEffort::CheckFeasibility, &start);
+        assert!((checked.objective.unwrap() - 3.25).abs() < 1e-9);
+        assert_eq!(checked.status, Status::NodeLimit);
+        // Infeasible as given (x + k = 0 < 1): only completing it gives a point, x = 1.5 with
+        // value 0.
+        let mut bad = start.clone();
+        bad[k.index()] = 0.0;
+        assert!(!run(StartEffort::CheckFeasibility, &bad).has_point());
+        let completed = run(StartEffort::SolveFixed, &bad);
+        assert!(completed.objective.unwrap().abs() < 1e-6);
     }
 
     #[test]
