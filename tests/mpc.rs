@@ -11,6 +11,11 @@
 //! - no collision with the other vehicles' true poses;
 //! - the risk taken (joint collision probability against the step's predictions and, in the
 //!   synthetic world, against the true modes) is at most eps up to its 95 % interval;
+//! - what a warm step reuses: on a world whose program keeps its shape, every Big-M bound from
+//!   step 2 on is proven from the stored LP duals (none solved), the warm start's cost is used
+//!   as an objective cutoff, and the cut-off programs need fewer binaries and nodes in all than
+//!   the cold ones (deterministic counts on a fixed seed); on scene 1 no moment is estimated
+//!   twice;
 //! - scene 1: the step-0 cost is the paper's Table I MTA cost (-11.04); with the predictions
 //!   unchanged the shifted plan is feasible for the next program (the per-event risk
 //!   eps / (T J) only grows as the horizon shrinks) and its objective is the previous optimum
@@ -119,6 +124,64 @@ fn synthetic_world_loop() {
 }
 
 #[test]
+fn warm_steps_reuse_bounds_and_cut_off_the_search() {
+    let opts = SyntheticOptions {
+        vehicles: 2,
+        horizon: 6,
+        samples_per_vehicle: 300,
+        ..SyntheticOptions::default()
+    };
+    let source = SyntheticSource::new(0, &opts).unwrap();
+    let gap = 1e-6;
+    let steps = 5;
+    let r = run(&source, &options(gap), steps).unwrap();
+    let (mut warm_nodes, mut cold_nodes, mut warm_bin, mut cold_bin) = (0, 0, 0, 0);
+    for s in &r.steps {
+        let cold = s.cold.as_ref().unwrap();
+        eprintln!(
+            "step {}: reuse {:?}, binaries warm/cold {}/{}, nodes {}/{}, cutoff {:?}",
+            s.step,
+            s.reuse,
+            s.warm.binaries,
+            cold.binaries,
+            s.warm.nodes,
+            cold.nodes,
+            s.warm_start.as_ref().map(|w| w.cutoff)
+        );
+        if s.step >= 1 {
+            warm_nodes += s.warm.nodes;
+            cold_nodes += cold.nodes;
+            warm_bin += s.warm.binaries;
+            cold_bin += cold.binaries;
+        }
+    }
+    common_checks(&r, steps, gap);
+    assert_eq!(r.steps[0].reuse.bounds_reused, 0);
+    assert!(r.steps[0].reuse.bounds_solved > 0);
+    for s in &r.steps[2..] {
+        assert_eq!(s.reuse.bounds_solved, 0, "step {}", s.step);
+        assert!(s.reuse.bounds_reused > 0, "step {}", s.step);
+        // Fresh predictions: the step's events are estimated.
+        assert!(s.reuse.events_estimated > 0, "step {}", s.step);
+    }
+    let with_cutoff: Vec<&riskcone::mpc::MpcStep> = r.steps[1..]
+        .iter()
+        .filter(|s| s.warm_start.as_ref().unwrap().cutoff.is_some())
+        .collect();
+    assert!(with_cutoff.len() >= 3, "{}", with_cutoff.len());
+    for s in with_cutoff {
+        // The cutoff is a completed plan's cost: never below the optimum.
+        let cutoff = s.warm_start.as_ref().unwrap().cutoff.unwrap();
+        assert!(cutoff >= s.warm.cost.unwrap() - 1e-6, "step {}", s.step);
+    }
+    assert!(warm_bin < cold_bin, "binaries {warm_bin} vs {cold_bin}");
+    assert!(
+        warm_nodes < cold_nodes,
+        "nodes {warm_nodes} vs {cold_nodes}"
+    );
+}
+
+#[test]
 fn scene1_loop_shrinking_horizon() {
     let Some(scene) = scene1() else { return };
     let source = RecordedSource::new(scene, "scene 1").unwrap();
@@ -141,6 +204,12 @@ fn scene1_loop_shrinking_horizon() {
             "step {k}: {ws:?} vs {prev}"
         );
         assert!(s.warm.cost.unwrap() <= prev + 1e-6, "step {k}");
+        // The recorded samples of the steps still ahead were seen last step: nothing is
+        // estimated again. The horizon shrinks, so the program's shape changes and no cutoff
+        // is tried.
+        assert_eq!(s.reuse.events_estimated, 0, "step {k}");
+        assert_eq!(s.reuse.events_reused, 2 * (8 - k), "step {k}");
+        assert_eq!(ws.cutoff, None);
     }
     // Vehicle 1's recorded future has 4 steps: steps 5 and 6 are not checked for it.
     assert_eq!(r.truth.unchecked, vec![(1, 5), (1, 6)]);

@@ -39,9 +39,14 @@ pub struct MpcArgs {
     /// Time limit per solve in seconds.
     #[arg(long)]
     pub time_limit: Option<f64>,
-    /// Also solve every step's program cold (no warm start) and report both.
+    /// Also plan every step cold (a fresh build, every LP bound solved and every moment
+    /// estimated, solved without a warm start) and report both.
     #[arg(long)]
     pub cold: bool,
+    /// Do not use the warm start's cost as an objective cutoff (the warm-started program is
+    /// then the cold one's, with the reused Big-M bounds and moments).
+    #[arg(long)]
+    pub no_cutoff: bool,
     /// Print the report as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -83,6 +88,7 @@ pub fn run(args: &MpcArgs) -> Result<(), Box<dyn std::error::Error>> {
         solve,
         cold: args.cold,
         risk_seed: 0,
+        cutoff: !args.no_cutoff,
     };
     let report = run_mpc(&*source, &options, steps)?;
     if let Some(path) = &args.svg {
@@ -104,13 +110,14 @@ fn ms(s: f64) -> String {
 pub fn print_text(r: &MpcReport) {
     println!("{} receding horizon on {}", r.method, r.source);
     println!(
-        "{:>4} {:>26} {:>3} {:>9} {:>10} {:>11} {:>15} {:>9} {:>8} {:>8}",
+        "{:>4} {:>26} {:>3} {:>9} {:>10} {:>11} {:>13} {:>15} {:>9} {:>8} {:>8}",
         "step",
         "state px py vx vy",
         "T",
         "status",
         "cost",
         "nodes w/c",
+        "build ms w/c",
         "solve ms w/c",
         "warm viol",
         "risk",
@@ -130,6 +137,11 @@ pub fn print_text(r: &MpcReport) {
             ms(s.warm.solve_time_s),
             cold.map_or("-".to_string(), |c| ms(c.solve_time_s))
         );
+        let build = format!(
+            "{}/{}",
+            ms(s.warm.build_time_s),
+            cold.map_or("-".to_string(), |c| ms(c.build_time_s))
+        );
         let viol = s
             .warm_start
             .as_ref()
@@ -144,13 +156,14 @@ pub fn print_text(r: &MpcReport) {
             .and_then(|k| k.true_mode)
             .map_or("-".to_string(), |v| format!("{v:.4}"));
         println!(
-            "{:>4} {:>26} {:>3} {:>9} {:>10} {:>11} {:>15} {:>9} {:>8} {:>8}{}",
+            "{:>4} {:>26} {:>3} {:>9} {:>10} {:>11} {:>13} {:>15} {:>9} {:>8} {:>8}{}",
             s.step,
             format!("{:.2} {:.2} {:.2} {:.2}", st[0], st[1], st[2], st[3]),
             s.horizon,
             s.warm.status,
             cost,
             nodes,
+            build,
             time,
             viol,
             risk,
@@ -158,33 +171,34 @@ pub fn print_text(r: &MpcReport) {
             if s.fallback { "  (fallback input)" } else { "" }
         );
     }
-    let w = &r.summary.warm;
-    println!(
-        "warm: solve median {} ms, max {} ms, total {} ms; nodes median {}, max {}",
-        ms(w.median_s),
-        ms(w.max_s),
-        ms(w.total_s),
-        w.median_nodes,
-        w.max_nodes
-    );
-    if let Some(c) = &r.summary.cold {
+    let line = |name: &str, t: &crate::mpc::TimeSummary| {
         println!(
-            "cold: solve median {} ms, max {} ms, total {} ms; nodes median {}, max {}",
-            ms(c.median_s),
-            ms(c.max_s),
-            ms(c.total_s),
-            c.median_nodes,
-            c.max_nodes
-        );
+            "{name}: step (build + solve) median {} ms, max {} ms; solve median {} ms, max {} \
+             ms; nodes median {}, max {}",
+            ms(t.median_step_s),
+            ms(t.max_step_s),
+            ms(t.median_s),
+            ms(t.max_s),
+            t.median_nodes,
+            t.max_nodes
+        )
+    };
+    line("warm", &r.summary.warm);
+    if let Some(c) = &r.summary.cold {
+        line("cold", c);
     }
     if let (Some(w), Some(c)) = (&r.summary.warm_resolves, &r.summary.cold_resolves) {
         println!(
-            "re-solves (steps 1..): warm median {} ms vs cold {} ms ({:.2}x), total {} vs {} ms",
+            "re-plans (steps 1..), warm vs cold: step median {} vs {} ms ({:.2}x), total {} vs \
+             {} ms; solve median {} vs {} ms ({:.2}x)",
+            ms(w.median_step_s),
+            ms(c.median_step_s),
+            c.median_step_s / w.median_step_s,
+            ms(w.total_step_s),
+            ms(c.total_step_s),
             ms(w.median_s),
             ms(c.median_s),
             c.median_s / w.median_s,
-            ms(w.total_s),
-            ms(c.total_s)
         );
         if !r.summary.cost_mismatches.is_empty() {
             println!(

@@ -2,11 +2,15 @@
 //! step from the current state with fresh predictions, warm-started from the previous plan.
 //!
 //! At step `k` the [`RecedingHorizon`] driver
-//! 1. builds the planner on the step's [`Predictions`] from the current ego state
-//!    ([`build_from`]; the ego frame and the objective stay those of step 0),
+//! 1. builds the planner on the step's [`Predictions`] from the current ego state, redoing only
+//!    what changed ([`build_cached`] with the driver's [`PlannerCache`]: the Big-M bounds come
+//!    from the last step's LP duals when only the initial state moved, the faces and moments
+//!    of samples seen before are not estimated again; the ego frame and the objective stay
+//!    those of step 0),
 //! 2. seeds branch and bound with the previous plan shifted by one step ([`warm::shifted`]:
 //!    inputs shifted, states rolled out, the faces chosen last time as the first guess),
-//! 3. optionally solves the same program cold (no initial point) to measure the gain,
+//! 3. optionally plans the step cold as well, to measure the gain: a fresh build
+//!    ([`build_from`], every LP solved, every moment estimated) solved without an initial point,
 //! 4. applies the plan's first input, `x_{k+1} = A x_k + B u_k` (the previous plan's next
 //!    input, or braking, when the solve gave no plan),
 //! 5. records solve times, nodes, and the risk the plan takes: the joint collision probability
@@ -16,10 +20,10 @@
 //! [`run`] drives a [`PredictionSource`] for a number of steps and checks the executed path
 //! against the other vehicles' true poses ([`TruthCheck`]).
 //!
-//! What is rebuilt: the model is built and compiled again each step (moments, Big-M constants
-//! and right-hand sides all depend on the new predictions and state; compile time is recorded
-//! per step). Reusing the program structure and the solver's set-up across steps needs APIs the
-//! DSL and backends do not have yet (see docs/mpc.md).
+//! What is rebuilt: the model's statements are built and compiled again each step, which after
+//! the reuse above costs about a millisecond; the program's shape itself changes from step to
+//! step (presolve drops the groups of obstacles the ego cannot reach), and a Clarabel set-up is
+//! about 1 % of a branch-and-bound run's instructions, so neither is kept.
 //!
 //! ```no_run
 //! use riskcone::mpc::{run, MpcOptions, predict::SyntheticSource};
@@ -40,7 +44,7 @@ pub use figure::mpc_svg;
 pub use predict::{PredictionSource, Predictions, RecordedSource, SyntheticSource};
 
 use nalgebra::Vector2;
-use riskcone_backends::{BranchAndBound, Solution, SolveOptions, Solver, Status};
+use riskcone_backends::{BranchAndBound, Solution, SolveOptions, Solver, StartEffort, Status};
 use riskcone_dsl::planning::Pose;
 use riskcone_dsl::validate::{
     collision_probability, plan_collides, rectangles_overlap, CollisionOptions, EgoPlan,
@@ -49,7 +53,10 @@ use riskcone_dsl::validate::{
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::planners::{build_from, Method, Planner, PlannerError, PlannerOptions};
+use crate::planners::{
+    build_cached, build_from, build_quick, Method, Planner, PlannerCache, PlannerError,
+    PlannerOptions,
+};
 use crate::scene::{Scene, SceneError};
 use warm::{braking_input, chosen_faces, next_state, PreviousPlan, WarmStart};
 
@@ -83,11 +90,19 @@ pub struct MpcOptions {
     /// Branch-and-bound options of every solve (default: relative gap 1e-6, no time limit, one
     /// thread); `initial_solution` is set by the loop.
     pub solve: SolveOptions,
-    /// Also solve every step's program cold, without the warm start, to compare (default
-    /// false).
+    /// Also plan every step cold, to compare: a fresh build (no reuse) solved without the
+    /// warm start (default false).
     pub cold: bool,
     /// Seed of the collision-probability estimates (default 0).
     pub risk_seed: u64,
+    /// Use the warm start's cost as an objective cutoff (default true): the warm start is
+    /// first completed into a plan (its faces fixed, the rest solved), and the step's planner
+    /// is compiled again keeping only plans at most that costly ([`Planner::with_cutoff`]), so
+    /// Big-M and presolve work over the states such plans reach. Applied only when the horizon
+    /// is the previous step's: the cut-off program's Big-M bounds are then proven from the
+    /// stored LP duals, while a new shape (a recorded scene's shrinking horizon) would have to
+    /// solve second-order cone programs for them, which costs more than the cutoff saves.
+    pub cutoff: bool,
 }
 
 impl Default for MpcOptions {
@@ -101,6 +116,7 @@ impl Default for MpcOptions {
             },
             cold: false,
             risk_seed: 0,
+            cutoff: true,
         }
     }
 }
@@ -116,8 +132,13 @@ pub struct SolveRecord {
     pub gap: Option<f64>,
     /// Branch-and-bound nodes.
     pub nodes: u64,
+    /// Binary variables of the program solved.
+    pub binaries: usize,
     /// Seconds in the solver.
     pub solve_time_s: f64,
+    /// Seconds building and compiling the program solved (warm: with the driver's reuse;
+    /// cold: from scratch).
+    pub build_time_s: f64,
 }
 
 /// How the warm start of a step was made and how good it was.
@@ -133,6 +154,62 @@ pub struct WarmInfo {
     pub max_violation: f64,
     /// The program's objective at the point (an upper bound on the optimum when feasible).
     pub objective: f64,
+    /// The cost of the plan the warm start was completed into, used as the objective cutoff
+    /// (None: no cutoff this step).
+    pub cutoff: Option<f64>,
+    /// Seconds completing the warm start (one solve with its faces fixed).
+    pub polish_time_s: f64,
+    /// No cutoff plan was solved (the warm start's faces admit no plan, or the cut-off
+    /// program gave none), so the program without a cutoff was.
+    pub cutoff_fallback: bool,
+}
+
+impl WarmInfo {
+    /// The warm start `w` of `program`, before any cutoff.
+    fn of(w: &WarmStart, program: &riskcone_dsl::ConeProgram) -> Self {
+        WarmInfo {
+            faces_shifted: w.faces_shifted,
+            faces_guessed: w.faces_guessed,
+            inputs_appended: w.inputs_appended,
+            max_violation: program.max_violation(&w.x),
+            objective: program.objective_value(&w.x),
+            cutoff: None,
+            polish_time_s: 0.0,
+            cutoff_fallback: false,
+        }
+    }
+}
+
+/// What trying the objective cutoff gave.
+struct CutoffAttempt {
+    /// The cutoff used, when the warm start was completed into a plan.
+    cutoff: Option<f64>,
+    /// The cut-off planner and its solution, when usable.
+    solved: Option<(Planner, Solution)>,
+    /// Seconds building the cut-off planner.
+    build_time_s: f64,
+    /// Seconds completing the warm start.
+    polish_time_s: f64,
+    /// Seconds in the solver in all (the completion, and a failed cut-off solve).
+    solve_time_s: f64,
+}
+
+/// Relative slack of the cutoff above the completed warm start's cost, so that the point
+/// stays feasible in the cut-off program through the solver's round-off.
+const CUTOFF_SLACK: f64 = 1e-6;
+
+/// What a step's warm builds took from the previous steps (summed over the step's builds: the
+/// quick one that completes the warm start, the cut-off one, or the one without a cutoff).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ReuseInfo {
+    /// One-sided Big-M LP bounds proven from a stored dual certificate.
+    pub bounds_reused: u64,
+    /// One-sided LP bounds solved.
+    pub bounds_solved: u64,
+    /// (obstacle, step) events whose faces and moments were taken from the cache.
+    pub events_reused: usize,
+    /// Events estimated from their samples.
+    pub events_estimated: usize,
 }
 
 /// The risk a plan takes: joint collision probabilities with true footprints.
@@ -167,8 +244,8 @@ pub struct MpcStep {
     pub cold: Option<SolveRecord>,
     /// The warm start (None at step 0).
     pub warm_start: Option<WarmInfo>,
-    /// Seconds building and compiling the step's planner.
-    pub compile_time_s: f64,
+    /// What the warm build reused.
+    pub reuse: ReuseInfo,
     /// Binary variables of the step's program.
     pub binaries: usize,
     /// Rows of the step's program.
@@ -183,7 +260,7 @@ pub struct MpcStep {
     pub risk: Option<RiskTaken>,
 }
 
-/// Median and maximum of solve times and nodes over the steps.
+/// Median and maximum of solve times, step times and nodes over the steps.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TimeSummary {
     /// Median seconds per solve.
@@ -192,6 +269,12 @@ pub struct TimeSummary {
     pub max_s: f64,
     /// Total seconds.
     pub total_s: f64,
+    /// Median seconds per step: build and compile, then solve.
+    pub median_step_s: f64,
+    /// Largest seconds per step.
+    pub max_step_s: f64,
+    /// Total seconds of the steps.
+    pub total_step_s: f64,
     /// Median nodes per solve.
     pub median_nodes: f64,
     /// Largest nodes per solve.
@@ -199,19 +282,26 @@ pub struct TimeSummary {
 }
 
 impl TimeSummary {
-    /// The summary of `(seconds, nodes)` per solve; None when empty.
-    pub fn of(solves: &[(f64, u64)]) -> Option<Self> {
+    /// The summary of the solves' records; None when empty.
+    pub fn of(solves: &[&SolveRecord]) -> Option<Self> {
         if solves.is_empty() {
             return None;
         }
-        let mut t: Vec<f64> = solves.iter().map(|s| s.0).collect();
-        let mut n: Vec<f64> = solves.iter().map(|s| s.1 as f64).collect();
+        let mut t: Vec<f64> = solves.iter().map(|s| s.solve_time_s).collect();
+        let mut step: Vec<f64> = solves
+            .iter()
+            .map(|s| s.build_time_s + s.solve_time_s)
+            .collect();
+        let mut n: Vec<f64> = solves.iter().map(|s| s.nodes as f64).collect();
         Some(Self {
             median_s: median(&mut t),
             max_s: t.iter().copied().fold(0.0, f64::max),
             total_s: t.iter().sum(),
+            median_step_s: median(&mut step),
+            max_step_s: step.iter().copied().fold(0.0, f64::max),
+            total_step_s: step.iter().sum(),
             median_nodes: median(&mut n),
-            max_nodes: solves.iter().map(|s| s.1).max().unwrap_or(0),
+            max_nodes: solves.iter().map(|s| s.nodes).max().unwrap_or(0),
         })
     }
 }
@@ -301,10 +391,12 @@ pub fn ego_pose(scene: &Scene, x: &[f64; 4], yaw: f64) -> Pose {
     Pose::new(p.x, p.y, heading)
 }
 
-/// The receding-horizon driver: holds the current state, the previous plan and the solver.
+/// The receding-horizon driver: holds the current state, the previous plan, what the last
+/// build can pass on ([`PlannerCache`]) and the solver.
 pub struct RecedingHorizon {
     options: MpcOptions,
     solver: BranchAndBound,
+    cache: PlannerCache,
     state: [f64; 4],
     yaw: f64,
     step: usize,
@@ -326,6 +418,7 @@ impl RecedingHorizon {
         Ok(Self {
             options,
             solver: BranchAndBound::new(),
+            cache: PlannerCache::new(),
             state: x0,
             yaw: yaw0,
             step: 0,
@@ -348,7 +441,8 @@ impl RecedingHorizon {
         self.previous.as_ref()
     }
 
-    /// The planner the driver would solve now on `predictions`, and its warm start.
+    /// The planner the driver would solve now on `predictions`, and its warm start. The build
+    /// reuses and refreshes the driver's [`PlannerCache`].
     ///
     /// Errors: the planner cannot be built.
     pub fn prepare(
@@ -356,11 +450,12 @@ impl RecedingHorizon {
         predictions: &Predictions,
     ) -> Result<(Planner, Option<WarmStart>), MpcError> {
         let scene = &predictions.scene;
-        let planner = build_from(
+        let planner = build_cached(
             scene,
             self.options.method,
             &self.options.planner,
             &self.state,
+            &self.cache,
         )?;
         let warm = self
             .previous
@@ -385,26 +480,88 @@ impl RecedingHorizon {
     /// Errors: the planner cannot be built, the solver cannot run, the collision check fails.
     pub fn step(&mut self, predictions: &Predictions) -> Result<MpcStep, MpcError> {
         let scene = &predictions.scene;
-        let (planner, warm_start) = self.prepare(predictions)?;
+        let bounds_before = self.cache.bounds.stats();
+        let events_before = self.cache.events.total();
+        let mut build_time_s = 0.0;
+        let mut extra_solve_s = 0.0;
+        let mut warm_info = None;
+        let mut done = None;
+        let same_horizon = self
+            .previous
+            .as_ref()
+            .is_some_and(|p| p.inputs.len() == predictions.scene.horizon);
+        if let (true, true, Some(previous)) = (self.options.cutoff, same_horizon, &self.previous) {
+            // The warm start is completed on a quickly compiled program (no LP bounds: with
+            // its faces fixed any valid Big-M gives the same plan).
+            let quick = build_quick(
+                scene,
+                self.options.method,
+                &self.options.planner,
+                &self.state,
+                &self.cache,
+            )?;
+            build_time_s += quick.compile_time_s;
+            let w = warm::shifted(
+                previous,
+                &quick.program,
+                &quick.trajectory,
+                scene,
+                &predictions.mode_ids,
+                &self.state,
+                self.step,
+            )?;
+            let attempt = self.solve_with_cutoff(predictions, &quick, &w)?;
+            build_time_s += attempt.build_time_s;
+            extra_solve_s += attempt.solve_time_s;
+            let mut info = WarmInfo::of(&w, &quick.program);
+            info.cutoff = attempt.cutoff;
+            info.polish_time_s = attempt.polish_time_s;
+            info.cutoff_fallback = attempt.solved.is_none();
+            warm_info = Some(info);
+            done = attempt.solved;
+        }
+        let (planner, sol) = match done {
+            Some(d) => d,
+            None => {
+                let (planner, warm_start) = self.prepare(predictions)?;
+                build_time_s += planner.compile_time_s;
+                if warm_info.is_none() {
+                    warm_info = warm_start
+                        .as_ref()
+                        .map(|w| WarmInfo::of(w, &planner.program));
+                }
+                let mut opts = self.options.solve.clone();
+                opts.initial_solution = warm_start.map(|w| w.x);
+                let sol = self.solver.solve(&planner.program, &opts)?;
+                (planner, sol)
+            }
+        };
+        let bounds_after = self.cache.bounds.stats();
+        let events = self.cache.events.total();
+        let reuse = ReuseInfo {
+            bounds_reused: bounds_after.reused - bounds_before.reused,
+            bounds_solved: bounds_after.solved - bounds_before.solved,
+            events_reused: events.reused - events_before.reused,
+            events_estimated: events.estimated - events_before.estimated,
+        };
         let program = &planner.program;
-        let warm_info = warm_start.as_ref().map(|w| WarmInfo {
-            faces_shifted: w.faces_shifted,
-            faces_guessed: w.faces_guessed,
-            inputs_appended: w.inputs_appended,
-            max_violation: program.max_violation(&w.x),
-            objective: program.objective_value(&w.x),
-        });
-        let mut opts = self.options.solve.clone();
-        opts.initial_solution = warm_start.as_ref().map(|w| w.x.clone());
-        let sol = self.solver.solve(program, &opts)?;
         let cold = if self.options.cold {
+            let fresh = build_from(
+                scene,
+                self.options.method,
+                &self.options.planner,
+                &self.state,
+            )?;
             let mut opts = self.options.solve.clone();
             opts.initial_solution = None;
-            Some(record(&self.solver.solve(program, &opts)?))
+            let cold = self.solver.solve(&fresh.program, &opts)?;
+            Some(record(&cold, &fresh))
         } else {
             None
         };
-        let warm = record(&sol);
+        let mut warm = record(&sol, &planner);
+        warm.build_time_s = build_time_s;
+        warm.solve_time_s += extra_solve_s;
         let traj = &planner.trajectory;
         let horizon = traj.horizon();
         let usable = usable(&sol);
@@ -454,7 +611,7 @@ impl RecedingHorizon {
             warm,
             cold,
             warm_start: warm_info,
-            compile_time_s: planner.compile_time_s,
+            reuse,
             binaries: planner.binaries,
             rows: planner.rows,
             input,
@@ -480,6 +637,68 @@ impl RecedingHorizon {
         self.state = next;
         self.step += 1;
         Ok(record_step)
+    }
+
+    /// Complete the warm start `warm` of `base` into a plan (branch and bound's incumbent from
+    /// it, without a node: its faces fixed, the rest solved), build the planner again with that
+    /// plan's cost as the objective cutoff, and solve it from the completed plan.
+    fn solve_with_cutoff(
+        &self,
+        predictions: &Predictions,
+        base: &Planner,
+        warm: &WarmStart,
+    ) -> Result<CutoffAttempt, MpcError> {
+        let scene = &predictions.scene;
+        let mut polish = self.options.solve.clone();
+        polish.initial_solution = Some(warm.x.clone());
+        polish.node_limit = Some(0);
+        let polished = self.solver.solve(&base.program, &polish)?;
+        let mut attempt = CutoffAttempt {
+            cutoff: None,
+            solved: None,
+            build_time_s: 0.0,
+            polish_time_s: polished.stats.solve_time_s,
+            solve_time_s: polished.stats.solve_time_s,
+        };
+        let cost = match polished.objective {
+            Some(c) if polished.has_point() && c.is_finite() => c,
+            _ => return Ok(attempt),
+        };
+        let cutoff = cost + CUTOFF_SLACK * (1.0 + cost.abs());
+        attempt.cutoff = Some(cutoff);
+        let planner = base.with_cutoff(cutoff, &self.cache)?;
+        attempt.build_time_s = planner.compile_time_s;
+        let traj = &base.trajectory;
+        let plan = PreviousPlan {
+            start: self.step,
+            inputs: (0..traj.horizon())
+                .map(|t| {
+                    let u = polished.eval_vec(&traj.u(t).expr());
+                    [u[0], u[1]]
+                })
+                .collect(),
+            faces: chosen_faces(&base.program, &polished.x, &predictions.mode_ids, self.step),
+        };
+        let start = warm::shifted(
+            &plan,
+            &planner.program,
+            &planner.trajectory,
+            scene,
+            &predictions.mode_ids,
+            &self.state,
+            self.step,
+        )?;
+        let mut opts = self.options.solve.clone();
+        // The start is the completed plan already: checking it is enough.
+        opts.initial_solution = Some(start.x);
+        opts.start_effort = StartEffort::CheckFeasibility;
+        let solution = self.solver.solve(&planner.program, &opts)?;
+        if usable(&solution) {
+            attempt.solved = Some((planner, solution));
+        } else {
+            attempt.solve_time_s += solution.stats.solve_time_s;
+        }
+        Ok(attempt)
     }
 
     fn risk(&self, plan: &EgoPlan, predictions: &Predictions) -> Result<RiskTaken, MpcError> {
@@ -545,8 +764,10 @@ fn usable(sol: &Solution) -> bool {
         )
 }
 
-fn record(sol: &Solution) -> SolveRecord {
+fn record(sol: &Solution, planner: &Planner) -> SolveRecord {
     SolveRecord {
+        build_time_s: planner.compile_time_s,
+        binaries: planner.binaries,
         status: sol.status.as_str().to_string(),
         cost: if usable(sol) { sol.objective } else { None },
         gap: sol.gap,
@@ -667,14 +888,11 @@ pub fn check_truth(base: &Scene, ego: &[Pose], truths: &[Vec<Option<Pose>>]) -> 
 }
 
 fn summarise(records: &[MpcStep], truth: &TruthCheck, rel_gap: f64) -> MpcSummary {
-    let pick = |cold: bool, from: usize| -> Vec<(f64, u64)> {
+    let pick = |cold: bool, from: usize| -> Vec<&SolveRecord> {
         records
             .iter()
             .filter(|r| r.step >= from)
-            .filter_map(|r| {
-                let s = if cold { r.cold.as_ref()? } else { &r.warm };
-                Some((s.solve_time_s, s.nodes))
-            })
+            .filter_map(|r| if cold { r.cold.as_ref() } else { Some(&r.warm) })
             .collect()
     };
     let cost_mismatches = records
@@ -699,6 +917,9 @@ fn summarise(records: &[MpcStep], truth: &TruthCheck, rel_gap: f64) -> MpcSummar
             median_s: f64::NAN,
             max_s: f64::NAN,
             total_s: 0.0,
+            median_step_s: f64::NAN,
+            max_step_s: f64::NAN,
+            total_step_s: 0.0,
             median_nodes: f64::NAN,
             max_nodes: 0,
         }),

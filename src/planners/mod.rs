@@ -36,7 +36,7 @@ pub use solve::{default_solve_options, default_solver, default_threads, solve, P
 use std::time::Instant;
 
 use nalgebra::Vector2;
-use riskcone_backends::LpBounds;
+use riskcone_backends::{LpBounds, ReusedLpBounds};
 use riskcone_dsl::planning::{FaceConvention, Frame};
 use riskcone_dsl::risk::{BigM, JointAllocation, MeanBound, MomentBeta, Moments, RiskKind};
 use riskcone_dsl::{ConeProgram, Model, ModelError, Trajectory};
@@ -259,6 +259,47 @@ pub struct Planner {
     pub events: usize,
 }
 
+impl Planner {
+    /// The same planner keeping only plans of cost at most `u`
+    /// ([`Model::add_objective_cutoff`]), compiled with the LP bounds of `cache`.
+    ///
+    /// Given a plan known to cost `u` (a completed warm start), every optimal plan survives,
+    /// and Big-M and presolve work over the smaller set of states such plans reach: the
+    /// constants are smaller, and the avoidance groups of obstacles that no such plan comes
+    /// near are dropped with their binaries. The events are not estimated again. Without a
+    /// plan of cost `u` the program may be infeasible.
+    ///
+    /// ```no_run
+    /// use riskcone::planners::{build, Method, PlannerCache, PlannerOptions};
+    /// use riskcone::scene::synthetic;
+    /// let scene = synthetic::generate(0, &Default::default()).unwrap();
+    /// let planner = build(&scene, Method::Mta, &PlannerOptions::default()).unwrap();
+    /// // A plan of cost -10 is known (the optimum is -11.01): fewer binaries remain.
+    /// let cut = planner.with_cutoff(-10.0, &PlannerCache::new()).unwrap();
+    /// assert!(cut.binaries < planner.binaries);
+    /// ```
+    ///
+    /// Errors: a non-finite `u`, a compile error.
+    pub fn with_cutoff(&self, u: f64, cache: &PlannerCache) -> Result<Planner, PlannerError> {
+        let start = Instant::now();
+        let mut model = self.model.clone();
+        model.add_objective_cutoff(u)?;
+        let program = model.compile_with(&cache.bounds)?;
+        Ok(Planner {
+            method: self.method,
+            options: self.options,
+            binaries: program.num_binaries(),
+            rows: program.m(),
+            model,
+            trajectory: self.trajectory.clone(),
+            program,
+            compile_time_s: start.elapsed().as_secs_f64(),
+            ego_frame: self.ego_frame,
+            events: self.events,
+        })
+    }
+}
+
 /// The frame of `q`'s coordinates: local point `p_q = frame.to_local(p_world)`.
 pub(crate) fn q_frame(scene: &Scene, frame: QFrame) -> Frame {
     match frame {
@@ -294,7 +335,116 @@ pub fn build_from(
     options: &PlannerOptions,
     x0: &[f64; 4],
 ) -> Result<Planner, PlannerError> {
-    build_model(scene, method, options, x0, JointAllocation::Uniform)
+    build_model(
+        scene,
+        method,
+        options,
+        x0,
+        JointAllocation::Uniform,
+        Reuse::default(),
+    )
+}
+
+/// What a build may take from earlier work ([`PlannerCache`]), and whether Big-M comes from
+/// interval propagation instead of LP bounds.
+#[derive(Clone, Copy, Debug, Default)]
+struct Reuse<'a> {
+    cache: Option<&'a PlannerCache>,
+    interval_bounds: bool,
+}
+
+/// What a receding-horizon loop keeps from one planner build to the next, so that the next
+/// build redoes only what changed.
+///
+/// - `bounds`: the dual certificates of the Big-M LP bounds ([`ReusedLpBounds`]). Between steps
+///   of the same horizon only the initial state moves, which is `b` of those LPs, so every
+///   bound is proven by weak duality from the last step's duals, without a solve.
+/// - `events`: the faces and moments of the last build's (obstacle, step) events, keyed by
+///   their samples ([`obstacles::EventCache`]): recorded predictions are estimated once.
+///
+/// Both give the same guarantees as a fresh build: the moments are bit for bit the same, and
+/// the Big-M constants are valid (at worst a little looser than freshly solved ones).
+#[derive(Debug, Default)]
+pub struct PlannerCache {
+    /// Dual certificates of the LP bounds.
+    pub bounds: ReusedLpBounds,
+    /// Faces and moments of the last build.
+    pub events: obstacles::EventCache,
+}
+
+impl PlannerCache {
+    /// An empty cache (the first build with it is a fresh one).
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// [`build_from`] reusing what `cache` holds from the previous build (see [`PlannerCache`]),
+/// and keeping this build's pieces in it.
+///
+/// ```no_run
+/// use riskcone::planners::{build_cached, ego, Method, PlannerCache, PlannerOptions};
+/// use riskcone::scene::synthetic;
+/// let scene = synthetic::generate(0, &Default::default()).unwrap();
+/// let cache = PlannerCache::new();
+/// let opts = PlannerOptions::default();
+/// let x0 = ego::initial_state(&scene);
+/// let first = build_cached(&scene, Method::Mta, &opts, &x0, &cache).unwrap();
+/// // The next step: the ego moved on at constant speed, the predictions are the same.
+/// let x1 = [x0[0] + 0.5 * x0[2], x0[1], x0[2], x0[3]];
+/// let next = build_cached(&scene, Method::Mta, &opts, &x1, &cache).unwrap();
+/// assert_eq!(cache.events.last().estimated, 0);
+/// assert_eq!(cache.bounds.stats().matched_compiles, 1);
+/// # let _ = (first, next);
+/// ```
+///
+/// Errors: those of [`build_from`].
+pub fn build_cached(
+    scene: &Scene,
+    method: Method,
+    options: &PlannerOptions,
+    x0: &[f64; 4],
+    cache: &PlannerCache,
+) -> Result<Planner, PlannerError> {
+    build_model(
+        scene,
+        method,
+        options,
+        x0,
+        JointAllocation::Uniform,
+        Reuse {
+            cache: Some(cache),
+            interval_bounds: false,
+        },
+    )
+}
+
+/// [`build_cached`] without a cutoff and with Big-M from interval propagation
+/// ([`IntervalBounds`](riskcone_dsl::compile::reachability::IntervalBounds)) instead of LP
+/// bounds: no LP is solved, and the constants are valid but looser, so the relaxation is
+/// weaker. For work where only the integer-fixed program matters (completing a warm start into
+/// a plan: with every binary fixed, any valid Big-M gives the same feasible set), not for a
+/// full branch and bound.
+///
+/// Errors: those of [`build_from`].
+pub fn build_quick(
+    scene: &Scene,
+    method: Method,
+    options: &PlannerOptions,
+    x0: &[f64; 4],
+    cache: &PlannerCache,
+) -> Result<Planner, PlannerError> {
+    build_model(
+        scene,
+        method,
+        options,
+        x0,
+        JointAllocation::Uniform,
+        Reuse {
+            cache: Some(cache),
+            interval_bounds: true,
+        },
+    )
 }
 
 /// [`build`] with the joint risk `eps = scene.risk.epsilon` split by `allocation` instead of
@@ -337,18 +487,21 @@ pub fn build_with_allocation(
         options,
         &ego::initial_state(scene),
         allocation,
+        Reuse::default(),
     )
 }
 
-/// The planner from the ego state `x0` with `allocation`: what [`build`], [`build_from`] and
-/// [`build_with_allocation`] share.
+/// The planner from the ego state `x0` with `allocation`: what [`build`], [`build_from`],
+/// [`build_cached`] and [`build_with_allocation`] share.
 fn build_model(
     scene: &Scene,
     method: Method,
     options: &PlannerOptions,
     x0: &[f64; 4],
     allocation: JointAllocation,
+    reuse: Reuse<'_>,
 ) -> Result<Planner, PlannerError> {
+    let cache = reuse.cache;
     let start = Instant::now();
     scene.validate()?;
     let mut model = Model::new();
@@ -371,7 +524,14 @@ fn build_model(
         ]
         .into()
     };
-    let events = obstacles::events(scene, method, options, &frame, q_of)?;
+    let events = obstacles::events_cached(
+        scene,
+        method,
+        options,
+        &frame,
+        q_of,
+        cache.map(|c| &c.events),
+    )?;
     let n_events = events.len();
     let eps = scene.risk.epsilon;
     let (kind, moments) = match method.kind() {
@@ -397,7 +557,11 @@ fn build_model(
             .user_big_m
             .map_or(BigM::Tightest(scene.risk.big_m), BigM::User),
     )?;
-    let program = model.compile_with(&LpBounds)?;
+    let program = match cache {
+        _ if reuse.interval_bounds => model.compile()?,
+        Some(c) => model.compile_with(&c.bounds)?,
+        None => model.compile_with(&LpBounds)?,
+    };
     Ok(Planner {
         method,
         options: *options,
@@ -415,6 +579,75 @@ fn build_model(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::synthetic::{generate, SyntheticOptions};
+    use riskcone_backends::{BranchAndBound, SolveOptions, Solver, Status};
+
+    fn small_scene() -> Scene {
+        let opts = SyntheticOptions {
+            vehicles: 2,
+            horizon: 5,
+            samples_per_vehicle: 300,
+            ..SyntheticOptions::default()
+        };
+        generate(1, &opts).unwrap()
+    }
+
+    fn optimum(p: &ConeProgram) -> (Status, Option<f64>) {
+        let opts = SolveOptions {
+            rel_gap: 1e-7,
+            ..SolveOptions::default()
+        };
+        let sol = BranchAndBound::new().solve(p, &opts).unwrap();
+        (sol.status, sol.objective)
+    }
+
+    #[test]
+    fn a_cutoff_above_the_optimum_keeps_it_and_one_below_leaves_no_plan() {
+        let scene = small_scene();
+        let planner = build(&scene, Method::Mta, &PlannerOptions::default()).unwrap();
+        // The reference: the planner without a cutoff.
+        let (status, best) = optimum(&planner.program);
+        assert_eq!(status, Status::Optimal);
+        let best = best.unwrap();
+        let cache = PlannerCache::new();
+        let slack = 0.05 * (1.0 + best.abs());
+        let above = planner.with_cutoff(best + slack, &cache).unwrap();
+        let (status, cut) = optimum(&above.program);
+        assert_eq!(status, Status::Optimal);
+        assert!((cut.unwrap() - best).abs() <= 1e-5 * (1.0 + best.abs()));
+        assert!(above.binaries <= planner.binaries);
+        assert_eq!(
+            above.program.n - above.binaries,
+            planner.program.n - planner.binaries
+        );
+        let below = planner.with_cutoff(best - slack, &cache).unwrap();
+        assert_eq!(optimum(&below.program).0, Status::Infeasible);
+        assert!(planner.with_cutoff(f64::NAN, &cache).is_err());
+    }
+
+    #[test]
+    fn a_cached_build_from_a_moved_state_has_the_fresh_builds_optimum() {
+        let scene = small_scene();
+        let opts = PlannerOptions::default();
+        let cache = PlannerCache::new();
+        let x0 = ego::initial_state(&scene);
+        let _ = build_cached(&scene, Method::Mta, &opts, &x0, &cache).unwrap();
+        let solved = cache.bounds.stats().solved;
+        // The ego a step on (inside both diamonds: |uy| <= 0.77 ux, |vy| <= 0.5 vx).
+        let x1 = crate::mpc::warm::next_state(&scene, &x0, &[2.0, 0.5]).unwrap();
+        let warm = build_cached(&scene, Method::Mta, &opts, &x1, &cache).unwrap();
+        let stats = cache.bounds.stats();
+        assert_eq!(stats.solved, solved, "every bound from a certificate");
+        assert!(stats.reused > 0);
+        assert_eq!(cache.events.last().estimated, 0);
+        // The reference: a fresh build at x1 (every LP solved, every moment estimated).
+        let fresh = build_from(&scene, Method::Mta, &opts, &x1).unwrap();
+        let (ws, w) = optimum(&warm.program);
+        let (fs, f) = optimum(&fresh.program);
+        assert_eq!((ws, fs), (Status::Optimal, Status::Optimal));
+        let (w, f) = (w.unwrap(), f.unwrap());
+        assert!((w - f).abs() <= 1e-5 * (1.0 + f.abs()), "{w} vs {f}");
+    }
 
     #[test]
     fn frame_resolution() {

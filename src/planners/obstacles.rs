@@ -13,6 +13,9 @@ use riskcone_dsl::planning::{delta_samples, Frame, Pose, ScenarioBox};
 use riskcone_dsl::risk::{AvoidEvent, FaceDelta, PolytopeMode, UncertainPolytope};
 use riskcone_dsl::uncertainty::{EstimatedMode, Gaussian};
 use riskcone_dsl::VecExpr;
+use std::collections::HashMap;
+use std::hash::{Hash, Hasher};
+use std::sync::{Mutex, MutexGuard};
 
 use super::{Method, PlannerError, PlannerOptions};
 use crate::scene::Scene;
@@ -106,34 +109,254 @@ pub fn events(
     frame: &Frame,
     q_of: impl Fn(usize) -> VecExpr,
 ) -> Result<Vec<AvoidEvent>, PlannerError> {
+    events_cached(scene, method, options, frame, q_of, None)
+}
+
+/// The faces and moments of one (obstacle, step): one [`PolytopeMode`] per mode.
+fn polytope_modes(
+    scene: &Scene,
+    method: Method,
+    options: &PlannerOptions,
+    frame: &Frame,
+    modes: Vec<(f64, Vec<Pose>)>,
+) -> Result<Vec<PolytopeMode>, PlannerError> {
+    modes
+        .into_iter()
+        .map(|(weight, poses)| {
+            let faces = match method {
+                Method::Scenario => scenario_faces(scene, &poses, frame)?,
+                _ => estimated_faces(scene, &poses, options, frame)?,
+            };
+            Ok(PolytopeMode { weight, faces })
+        })
+        .collect()
+}
+
+/// [`events`], with the faces and moments of every (obstacle, step) whose samples `cache`
+/// already holds taken from it instead of estimated again.
+///
+/// Errors: those of [`events`].
+pub fn events_cached(
+    scene: &Scene,
+    method: Method,
+    options: &PlannerOptions,
+    frame: &Frame,
+    q_of: impl Fn(usize) -> VecExpr,
+    cache: Option<&EventCache>,
+) -> Result<Vec<AvoidEvent>, PlannerError> {
     // The faces and moments of every (obstacle, step) are independent: estimate them in
     // parallel (most of building a planner), then make the events in order.
     let keys: Vec<(usize, usize)> = (0..scene.obstacles.len())
         .flat_map(|j| (1..=scene.horizon).map(move |t| (j, t)))
         .collect();
-    let modes: Vec<Result<Vec<PolytopeMode>, PlannerError>> = keys
+    let found: Vec<Result<Found, PlannerError>> = keys
         .par_iter()
         .map(|&(j, t)| {
-            mode_poses(scene, j, t, options.unimodal)?
-                .into_iter()
-                .map(|(weight, poses)| {
-                    let faces = match method {
-                        Method::Scenario => scenario_faces(scene, &poses, frame)?,
-                        _ => estimated_faces(scene, &poses, options, frame)?,
-                    };
-                    Ok(PolytopeMode { weight, faces })
-                })
-                .collect()
+            let modes = mode_poses(scene, j, t, options.unimodal)?;
+            let Some(cache) = cache else {
+                return Ok((
+                    0,
+                    polytope_modes(scene, method, options, frame, modes)?,
+                    false,
+                ));
+            };
+            let key = EventKey::of(scene, method, options, frame, &modes);
+            if let Some(hit) = cache.get(key) {
+                return Ok((key, hit, true));
+            }
+            Ok((
+                key,
+                polytope_modes(scene, method, options, frame, modes)?,
+                false,
+            ))
         })
         .collect();
     let mut out = Vec::with_capacity(keys.len());
-    for (&(j, t), modes) in keys.iter().zip(modes) {
+    let mut kept = HashMap::with_capacity(keys.len());
+    let (mut hits, mut misses) = (0, 0);
+    for (&(j, t), found) in keys.iter().zip(found) {
+        let (key, modes, hit) = found?;
+        if hit {
+            hits += 1;
+        } else {
+            misses += 1;
+        }
+        if cache.is_some() {
+            kept.insert(key, modes.clone());
+        }
         out.push(AvoidEvent {
             obstacle: j,
             step: t,
             q: q_of(t),
-            polytope: UncertainPolytope { modes: modes? },
+            polytope: UncertainPolytope { modes },
         });
     }
+    if let Some(cache) = cache {
+        cache.replace(kept, hits, misses);
+    }
     Ok(out)
+}
+
+/// One (obstacle, step)'s cache key, modes, and whether they came from the cache.
+type Found = (u64, Vec<PolytopeMode>, bool);
+
+/// The fingerprint of everything one (obstacle, step)'s faces and moments depend on.
+struct EventKey;
+
+impl EventKey {
+    /// A 64-bit hash of the method, the face options, the footprint, the safe radius, the
+    /// frame and every mode's weight and sampled poses (bit for bit).
+    fn of(
+        scene: &Scene,
+        method: Method,
+        options: &PlannerOptions,
+        frame: &Frame,
+        modes: &[(f64, Vec<Pose>)],
+    ) -> u64 {
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        let rect = scene.other_vehicle_rectangle();
+        (method as u8).hash(&mut h);
+        format!("{:?}", options.faces).hash(&mut h);
+        options.unimodal.hash(&mut h);
+        for v in [
+            rect.length,
+            rect.width,
+            scene.ego.safe_radius,
+            frame.origin.x,
+            frame.origin.y,
+        ]
+        .iter()
+        .chain(frame.rotation.iter())
+        {
+            v.to_bits().hash(&mut h);
+        }
+        modes.len().hash(&mut h);
+        for (weight, poses) in modes {
+            weight.to_bits().hash(&mut h);
+            poses.len().hash(&mut h);
+            for p in poses {
+                p.x.to_bits().hash(&mut h);
+                p.y.to_bits().hash(&mut h);
+                p.yaw.to_bits().hash(&mut h);
+            }
+        }
+        h.finish()
+    }
+}
+
+/// The faces and moments of the last build's (obstacle, step) events, keyed by a hash of
+/// their samples and settings ([`events_cached`]).
+///
+/// A receding-horizon loop on recorded predictions sees the same samples of an absolute step
+/// at every step until it passes: they are estimated once. Fresh predictions miss and are
+/// estimated as usual. After each build the cache holds exactly that build's events, so it
+/// never grows past one planner's worth. The key is a 64-bit hash of every input bit (a
+/// collision, about one in 10^15 for a thousand events, would reuse another event's moments).
+#[derive(Debug, Default)]
+pub struct EventCache {
+    inner: Mutex<EventCacheInner>,
+}
+
+#[derive(Debug, Default)]
+struct EventCacheInner {
+    modes: HashMap<u64, Vec<PolytopeMode>>,
+    last: EventCacheStats,
+    total: EventCacheStats,
+}
+
+/// Hits and misses of builds that used an [`EventCache`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct EventCacheStats {
+    /// Events taken from the cache.
+    pub reused: usize,
+    /// Events estimated from their samples.
+    pub estimated: usize,
+}
+
+impl EventCache {
+    /// An empty cache.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Hits and misses of the last build.
+    pub fn last(&self) -> EventCacheStats {
+        self.lock().last
+    }
+
+    /// Hits and misses of every build so far.
+    pub fn total(&self) -> EventCacheStats {
+        self.lock().total
+    }
+
+    fn lock(&self) -> MutexGuard<'_, EventCacheInner> {
+        // The map only ever holds complete entries, also after a panic elsewhere.
+        self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn get(&self, key: u64) -> Option<Vec<PolytopeMode>> {
+        self.lock().modes.get(&key).cloned()
+    }
+
+    fn replace(&self, modes: HashMap<u64, Vec<PolytopeMode>>, reused: usize, estimated: usize) {
+        let mut inner = self.lock();
+        inner.modes = modes;
+        inner.last = EventCacheStats { reused, estimated };
+        inner.total.reused += reused;
+        inner.total.estimated += estimated;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::synthetic::{generate, SyntheticOptions};
+
+    fn q_of(_: usize) -> VecExpr {
+        vec![0.0.into(), 0.0.into(), 1.0.into()].into()
+    }
+
+    #[test]
+    fn cached_events_equal_fresh_ones_and_changed_samples_miss() {
+        let scene = generate(3, &SyntheticOptions::default()).unwrap();
+        let options = PlannerOptions::default();
+        let frame = Frame::identity();
+        let fresh = events(&scene, Method::Mta, &options, &frame, q_of).unwrap();
+        let cache = EventCache::new();
+        let first = events_cached(&scene, Method::Mta, &options, &frame, q_of, Some(&cache));
+        assert_eq!(first.unwrap(), fresh);
+        let n = fresh.len();
+        assert_eq!(
+            cache.last(),
+            EventCacheStats {
+                reused: 0,
+                estimated: n
+            }
+        );
+        let again = events_cached(&scene, Method::Mta, &options, &frame, q_of, Some(&cache));
+        assert_eq!(again.unwrap(), fresh);
+        assert_eq!(
+            cache.last(),
+            EventCacheStats {
+                reused: n,
+                estimated: 0
+            }
+        );
+
+        // One sample of obstacle 0 moved by a millimetre: its steps are estimated again,
+        // and match a fresh estimate of the changed scene.
+        let mut moved = scene.clone();
+        moved.obstacles[0].modes[0].x[0][0] += 1e-3;
+        let fresh_moved = events(&moved, Method::Mta, &options, &frame, q_of).unwrap();
+        let cached = events_cached(&moved, Method::Mta, &options, &frame, q_of, Some(&cache));
+        assert_eq!(cached.unwrap(), fresh_moved);
+        let last = cache.last();
+        assert!(last.estimated >= 1 && last.estimated < n, "{last:?}");
+        assert_eq!(last.reused + last.estimated, n);
+
+        // Another method or frame never hits.
+        let other = events_cached(&scene, Method::Cvar, &options, &frame, q_of, Some(&cache));
+        assert!(other.is_ok());
+        assert_eq!(cache.last().reused, 0);
+    }
 }
