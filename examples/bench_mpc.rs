@@ -5,8 +5,9 @@
 //! completed and used as the objective cutoff and as the first incumbent) and cold (a fresh
 //! build solved without a start) on the same predictions from the same state. The run is
 //! repeated and the steps from 1 on (step 0 has nothing to reuse) are pooled: the table gives
-//! medians of the per-step time (build and compile, then solve), of its two parts, the nodes
-//! in all, and the median of the per-step ratio cold/warm. The optima must agree; a mismatch is
+//! medians of the per-step time (build and compile, then solve), its largest value (what an
+//! on-board loop must budget for), its two parts, the nodes in all, and the median of the
+//! per-step ratio cold/warm. The optima must agree; a mismatch is
 //! printed and fails the run.
 //!
 //! ```text
@@ -58,6 +59,10 @@ struct Args {
 
 fn median(v: &[f64]) -> f64 {
     summarize(v).map_or(f64::NAN, |s| s.median)
+}
+
+fn largest(v: &[f64]) -> f64 {
+    summarize(v).map_or(f64::NAN, |s| s.max)
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -147,6 +152,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             format!("{} / {}", ms(median(&step_w)), ms(median(&step_c))),
             format!("{:.2}x", median(&step_c) / median(&step_w)),
             format!("{:.2}x", median(&ratio)),
+            format!("{} / {}", ms(largest(&step_w)), ms(largest(&step_c))),
             format!("{} / {}", ms(median(&build_w)), ms(median(&build_c))),
             format!("{} / {}", ms(median(&solve_w)), ms(median(&solve_c))),
             format!("{nodes_w} / {nodes_c}"),
@@ -158,6 +164,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "replans_per_run": per_run,
             "step_ms": {"warm": 1e3 * median(&step_w), "cold": 1e3 * median(&step_c)},
             "median_ratio": median(&ratio),
+            "max_step_ms": {"warm": 1e3 * largest(&step_w), "cold": 1e3 * largest(&step_c)},
             "build_ms": {"warm": 1e3 * median(&build_w), "cold": 1e3 * median(&build_c)},
             "solve_ms": {"warm": 1e3 * median(&solve_w), "cold": 1e3 * median(&solve_c)},
             "nodes": {"warm": nodes_w, "cold": nodes_c},
@@ -174,6 +181,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 "step ms warm / cold",
                 "ratio of medians",
                 "median ratio",
+                "max step ms warm / cold",
                 "build ms warm / cold",
                 "solve ms warm / cold",
                 "nodes warm / cold",
