@@ -7,15 +7,23 @@
 //!    from the last step's LP duals when only the initial state moved, the faces and moments
 //!    of samples seen before are not estimated again; the ego frame and the objective stay
 //!    those of step 0),
-//! 2. seeds branch and bound with the previous plan shifted by one step ([`warm::shifted`]:
-//!    inputs shifted, states rolled out, the faces chosen last time as the first guess),
-//! 3. optionally plans the step cold as well, to measure the gain: a fresh build
+//! 2. makes the warm start: the previous plan shifted by one step ([`warm::shifted`]: inputs
+//!    shifted, states rolled out, the faces chosen last time as the first guess),
+//! 3. when the horizon is the previous step's ([`MpcOptions::cutoff`]), completes the warm
+//!    start into a plan (its faces fixed, the rest solved, on a program with interval Big-M,
+//!    [`build_quick`]) and solves the step's model cut off at that plan's cost
+//!    ([`Planner::with_cutoff`]) from it: every optimum survives, and Big-M and presolve work
+//!    over the states that plans as good can reach, so there are fewer binaries and nodes;
+//!    otherwise (or when the cut-off program gives no plan) solves the program built in 1. from
+//!    the warm start,
+//! 4. optionally plans the step cold as well, to measure the gain: a fresh build
 //!    ([`build_from`], every LP solved, every moment estimated) solved without an initial point,
-//! 4. applies the plan's first input, `x_{k+1} = A x_k + B u_k` (the previous plan's next
+//! 5. applies the plan's first input, `x_{k+1} = A x_k + B u_k` (the previous plan's next
 //!    input, or braking, when the solve gave no plan),
-//! 5. records solve times, nodes, and the risk the plan takes: the joint collision probability
-//!    of the plan against the step's predictions (held samples, true footprints) and, when the
-//!    source knows it, against the distribution of the true future.
+//! 6. records build and solve times, nodes, binaries, what was reused, and the risk the plan
+//!    takes: the joint collision probability of the plan against the step's predictions (held
+//!    samples, true footprints) and, when the source knows it, against the distribution of the
+//!    true future.
 //!
 //! [`run`] drives a [`PredictionSource`] for a number of steps and checks the executed path
 //! against the other vehicles' true poses ([`TruthCheck`]).
@@ -31,8 +39,8 @@
 //! let source = SyntheticSource::new(0, &SyntheticOptions { vehicles: 2, ..Default::default() })
 //!     .unwrap();
 //! let report = run(&source, &MpcOptions { cold: true, ..Default::default() }, 6).unwrap();
-//! println!("warm median {:.3} s, cold median {:.3} s, collision: {}",
-//!     report.summary.warm.median_s, report.summary.cold.unwrap().median_s,
+//! println!("warm step median {:.3} s, cold {:.3} s, collision: {}",
+//!     report.summary.warm.median_step_s, report.summary.cold.unwrap().median_step_s,
 //!     report.summary.collision);
 //! ```
 
