@@ -170,9 +170,15 @@ fn warm_steps_reuse_bounds_and_cut_off_the_search() {
         .collect();
     assert!(with_cutoff.len() >= 3, "{}", with_cutoff.len());
     for s in with_cutoff {
-        // The cutoff is a completed plan's cost: never below the optimum.
+        // The cutoff is a completed plan's cost: never below the optimum of the fresh, uncut
+        // program (the cold solve).
         let cutoff = s.warm_start.as_ref().unwrap().cutoff.unwrap();
-        assert!(cutoff >= s.warm.cost.unwrap() - 1e-6, "step {}", s.step);
+        let cold = s.cold.as_ref().unwrap().cost.unwrap();
+        assert!(
+            cutoff >= cold - 1e-6 * (1.0 + cold.abs()),
+            "step {}",
+            s.step
+        );
     }
     assert!(warm_bin < cold_bin, "binaries {warm_bin} vs {cold_bin}");
     assert!(

@@ -17,10 +17,11 @@
 //! never above it: the Big-M constants stay valid; a looser one costs nodes, never correctness.
 //!
 //! An interior-point dual is feasible only to the solver's accuracy, so a certificate is
-//! projected onto `K*` first (`z's >= 0` then holds exactly) and its residual term `r'x` is
-//! bounded over the variable box that interval propagation proves for the new program
-//! ([`propagate`]). A certificate is used only when that term is finite and below
-//! [`RESIDUAL_TOL`]; otherwise the query is solved again, and its new dual kept.
+//! projected onto `K*` first (then `z's >= 0` holds up to rounding, which the margin covers)
+//! and its residual term `r'x` is bounded below over the variable box that interval
+//! propagation proves for the new program ([`propagate`]). A certificate is used only when
+//! that bound is finite and above `-`[`RESIDUAL_TOL`]; otherwise the query is solved again,
+//! and its new dual kept.
 
 use crate::bounds::{dense_terms, lp_minimum, lp_solver, ExprKey};
 use clarabel::solver::DefaultSolver;
@@ -36,8 +37,9 @@ use std::sync::{Arc, Mutex, MutexGuard};
 /// alternate between programs with and without an objective cutoff.
 pub const KEPT_STRUCTURES: usize = 4;
 
-/// Largest residual term `|r'x|` over the variable box at which a certificate is used; the
-/// bound is lowered by it and by the interior-point margin of [`LpBounds`](crate::LpBounds).
+/// Most negative lower bound of the residual term `r'x` over the variable box at which a
+/// certificate is used; the bound is lowered by it and by the interior-point margin of
+/// [`LpBounds`](crate::LpBounds).
 pub const RESIDUAL_TOL: f64 = 1e-6;
 
 /// What must be equal for a certificate to carry over: columns, `A` and cones (not `b`).
@@ -334,9 +336,9 @@ fn transpose_times(a: &CscMatrix, z: &[f64]) -> Vec<f64> {
 }
 
 /// The weak-duality bound on `min c'x` over `program` from the candidate dual `z`: `-b'z`
-/// with `z` projected onto the dual cone, lowered by the residual term `max |r'x|` over
-/// `boxes` and by the interior-point margin. `None` when the term is unbounded or above
-/// [`RESIDUAL_TOL`], or `z` does not fit the program.
+/// with `z` projected onto the dual cone, plus the least residual term `min r'x` over
+/// `boxes` (when negative), minus the interior-point margin. `None` when that term is
+/// unbounded or below `-`[`RESIDUAL_TOL`], or `z` does not fit the program.
 pub(crate) fn certified_minimum(
     program: &ConeProgram,
     boxes: &VariableIntervals,
@@ -348,23 +350,26 @@ pub(crate) fn certified_minimum(
     }
     let z = project_dual(&program.cones, z);
     let atz = transpose_times(&program.a, &z);
+    // min over the box of r'x: r_j l_j for r_j > 0, r_j u_j for r_j < 0 (so a column bounded
+    // on the side that matters is enough).
     let mut residual_term = 0.0;
     for (j, (cj, aj)) in c.iter().zip(&atz).enumerate() {
         let r = cj + aj;
-        if r == 0.0 {
-            continue;
+        if r > 0.0 {
+            residual_term += r * boxes.lower[j];
+        } else if r < 0.0 {
+            residual_term += r * boxes.upper[j];
         }
-        let reach = boxes.lower[j].abs().max(boxes.upper[j].abs());
-        residual_term += r.abs() * reach;
     }
-    // NaN (an infinite box times a zero residual cannot occur: zero residuals are skipped)
-    // and infinite terms fail the test.
-    if residual_term.is_nan() || residual_term > RESIDUAL_TOL {
+    // Only ever lower the bound (a positive term would be valid too, but is round-off).
+    let residual_term = residual_term.min(0.0);
+    // NaN and -inf fail the test.
+    if residual_term.is_nan() || residual_term < -RESIDUAL_TOL {
         return None;
     }
     let value: f64 = -program.b.iter().zip(&z).map(|(b, z)| b * z).sum::<f64>();
-    // The margin of LpBounds' primal answers, plus the residual term.
-    Some(value - 1e-6 * (1.0 + value.abs()) - residual_term)
+    // The margin of LpBounds' primal answers, and the residual term.
+    Some(value - 1e-6 * (1.0 + value.abs()) + residual_term)
 }
 
 #[cfg(test)]
@@ -494,22 +499,26 @@ mod tests {
     }
 
     #[test]
-    fn a_certificate_with_an_unbounded_residual_is_not_used() {
-        // min x over x >= 1 with x free above: the dual z = 1 certifies 1. A wrong z (0.5)
-        // leaves residual 0.5 on an unbounded column: refused. A program without a bounded box
-        // cannot use an inexact certificate.
+    fn a_residual_on_an_unbounded_side_refuses_the_certificate() {
+        // min x over x >= 1, x free above (row -x + s = -1). The dual z = 1 certifies 1. An
+        // inexact z = 0.5 leaves r = 0.5 > 0 on x, bounded below by 1: still valid, 0.5 <= 1.
+        // z = 1.5 leaves r = -0.5, and r x has no lower bound (x has no upper one): refused.
         let mut m = Model::new();
         let x = m.add_var("x").unwrap();
         m.add(AffExpr::from(x).geq(1.0)).unwrap();
         m.minimize(x * 1.0);
         let p = m.compile().unwrap();
         let boxes = propagate(&p, 30);
+        assert_eq!((boxes.lower[0], boxes.upper[0]), (1.0, f64::INFINITY));
         let row = (0..p.m()).find(|&r| p.a.rows()[r].len() == 1).unwrap();
         let mut z = vec![0.0; p.m()];
         z[row] = 1.0;
         let exact = certified_minimum(&p, &boxes, &[1.0], &z).unwrap();
         assert!((exact - 1.0).abs() < 1e-5 && exact <= 1.0);
         z[row] = 0.5;
+        let weak = certified_minimum(&p, &boxes, &[1.0], &z).unwrap();
+        assert!((weak - 0.5).abs() < 1e-5 && weak <= 0.5);
+        z[row] = 1.5;
         assert_eq!(certified_minimum(&p, &boxes, &[1.0], &z), None);
     }
 

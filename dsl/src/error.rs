@@ -7,6 +7,12 @@ use thiserror::Error;
 #[derive(Debug, Error, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum ModelError {
+    /// A statement that needs the model's objective, before one was set.
+    #[error("{what}: the model has no objective yet")]
+    NoObjective {
+        /// The statement.
+        what: String,
+    },
     /// A NaN or infinite number where a finite one is needed.
     #[error("{what}: contains NaN or infinite values")]
     NonFinite {

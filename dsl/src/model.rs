@@ -319,9 +319,12 @@ impl Model {
     /// ([`QuadExpr::leq`]).
     ///
     /// With a known feasible point of value `u` (a warm start, an earlier plan) every optimum
-    /// survives, and the compiler proves its Big-M constants and presolves over the smaller
-    /// convex part: smaller constants, and avoidance groups the better points cannot reach are
-    /// dropped with their binaries. Without such a point the model may become infeasible.
+    /// survives. A bound oracle that sees second-order cones (riskcone-backends' `LpBounds`
+    /// and `ReusedLpBounds`, through [`Model::compile_with`]) then proves Big-M constants and
+    /// presolves over the smaller convex part: smaller constants, and avoidance groups the
+    /// better points cannot reach are dropped with their binaries. (The default interval
+    /// propagation of [`Model::compile`] ignores cone rows, so it gains nothing.) Without such
+    /// a point the model may become infeasible.
     ///
     /// ```
     /// use riskcone_dsl::Model;

@@ -108,7 +108,9 @@ impl QuadExpr {
     /// Errors: a non-finite `u` or coefficient, a quadratic part that is not convex.
     pub fn leq(&self, u: f64) -> Result<crate::Constraint, ModelError> {
         let what = "quadratic constraint";
-        if !u.is_finite() || self.quad.iter().any(|t| !t.2.is_finite()) {
+        let affine_finite = self.affine.constant().is_finite()
+            && self.affine.terms().iter().all(|(_, c)| c.is_finite());
+        if !u.is_finite() || !affine_finite || self.quad.iter().any(|t| !t.2.is_finite()) {
             return Err(ModelError::NonFinite { what: what.into() });
         }
         let mut vars: Vec<Var> = self.quad.iter().flat_map(|t| [t.0, t.1]).collect();

@@ -44,7 +44,8 @@ pub struct MpcArgs {
     #[arg(long)]
     pub cold: bool,
     /// Do not use the warm start's cost as an objective cutoff (the warm-started program is
-    /// then the cold one's, with the reused Big-M bounds and moments).
+    /// then built like the cold one, but with the reused moments and Big-M bounds proven from
+    /// the last duals, which may be a little looser).
     #[arg(long)]
     pub no_cutoff: bool,
     /// Print the report as one JSON object.

@@ -3,10 +3,12 @@
 //!
 //! At step `k` the [`RecedingHorizon`] driver
 //! 1. builds the planner on the step's [`Predictions`] from the current ego state, redoing only
-//!    what changed ([`build_cached`] with the driver's [`PlannerCache`]: the Big-M bounds come
-//!    from the last step's LP duals when only the initial state moved, the faces and moments
-//!    of samples seen before are not estimated again; the ego frame and the objective stay
-//!    those of step 0),
+//!    what changed: every build of the step goes through the driver's [`PlannerCache`], so
+//!    Big-M bounds come from the last step's LP duals when only the initial state moved, and
+//!    the faces and moments of samples seen before are not estimated again (the ego frame and
+//!    the objective stay those of step 0). Which builds a step makes depends on 3.: with the
+//!    cutoff, a quick one ([`build_quick`], interval Big-M) and the cut-off compile of the same
+//!    model; without it, [`build_cached`],
 //! 2. makes the warm start: the previous plan shifted by one step ([`warm::shifted`]: inputs
 //!    shifted, states rolled out, the faces chosen last time as the first guess),
 //! 3. when the horizon is the previous step's ([`MpcOptions::cutoff`]), completes the warm
@@ -29,7 +31,7 @@
 //! against the other vehicles' true poses ([`TruthCheck`]).
 //!
 //! What is rebuilt: the model's statements are built and compiled again each step, which after
-//! the reuse above costs about a millisecond; the program's shape itself changes from step to
+//! the reuse above costs 2-4 ms on the synthetic world; the program's shape itself changes from step to
 //! step (presolve drops the groups of obstacles the ego cannot reach), and a Clarabel set-up is
 //! about 1 % of a branch-and-bound run's instructions, so neither is kept.
 //!
@@ -52,6 +54,7 @@ pub use figure::mpc_svg;
 pub use predict::{PredictionSource, Predictions, RecordedSource, SyntheticSource};
 
 use nalgebra::Vector2;
+use riskcone_backends::bnb::POINT_FEAS_TOL;
 use riskcone_backends::{BranchAndBound, Solution, SolveOptions, Solver, StartEffort, Status};
 use riskcone_dsl::planning::Pose;
 use riskcone_dsl::validate::{
@@ -107,9 +110,10 @@ pub struct MpcOptions {
     /// first completed into a plan (its faces fixed, the rest solved), and the step's planner
     /// is compiled again keeping only plans at most that costly ([`Planner::with_cutoff`]), so
     /// Big-M and presolve work over the states such plans reach. Applied only when the horizon
-    /// is the previous step's: the cut-off program's Big-M bounds are then proven from the
-    /// stored LP duals, while a new shape (a recorded scene's shrinking horizon) would have to
-    /// solve second-order cone programs for them, which costs more than the cutoff saves.
+    /// is the previous step's: from the second such step on, the cut-off program's Big-M
+    /// bounds are proven from the stored LP duals, while a new shape at every step (a recorded
+    /// scene's shrinking horizon) would solve second-order cone programs for them each time,
+    /// which costs more than the cutoff saves.
     pub cutoff: bool,
 }
 
@@ -149,7 +153,8 @@ pub struct SolveRecord {
     pub build_time_s: f64,
 }
 
-/// How the warm start of a step was made and how good it was.
+/// How the warm start of a step was made and how good it was, as a point of the first program
+/// it was made for (the quick one when the cutoff is tried, whose feasible set is the model's).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WarmInfo {
     /// Face groups whose face came from the previous plan.
@@ -202,12 +207,18 @@ struct CutoffAttempt {
     solve_time_s: f64,
 }
 
-/// Relative slack of the cutoff above the completed warm start's cost, so that the point
-/// stays feasible in the cut-off program through the solver's round-off.
-const CUTOFF_SLACK: f64 = 1e-6;
+/// Relative slack of the cutoff above the completed warm start's cost. The completed point
+/// may be the warm start as given, accepted at a constraint violation of up to
+/// [`POINT_FEAS_TOL`], so its cost may sit a little below that of any exactly feasible plan;
+/// the slack keeps the cut-off program feasible through that and the solver's round-off (a
+/// looser cutoff costs next to nothing: 5 % above the optimum still removes most of the
+/// binaries it can).
+const CUTOFF_SLACK: f64 = 1e-4;
 
-/// What a step's warm builds took from the previous steps (summed over the step's builds: the
-/// quick one that completes the warm start, the cut-off one, or the one without a cutoff).
+/// What a step's warm builds took from the previous steps, summed over the step's builds: the
+/// quick one that completes the warm start and the cut-off compile, and the build without a
+/// cutoff when the step falls back to it (whose events then count as reused, having been
+/// estimated by the quick build).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ReuseInfo {
     /// One-sided Big-M LP bounds proven from a stored dual certificate.
@@ -672,9 +683,14 @@ impl RecedingHorizon {
             Some(c) if polished.has_point() && c.is_finite() => c,
             _ => return Ok(attempt),
         };
+        // The planners minimise: a cutoff above the cost keeps the completed plan.
         let cutoff = cost + CUTOFF_SLACK * (1.0 + cost.abs());
         attempt.cutoff = Some(cutoff);
-        let planner = base.with_cutoff(cutoff, &self.cache)?;
+        // A cut-off program that cannot be compiled is a reason to solve without it, not to
+        // stop the loop.
+        let Ok(planner) = base.with_cutoff(cutoff, &self.cache) else {
+            return Ok(attempt);
+        };
         attempt.build_time_s = planner.compile_time_s;
         let traj = &base.trajectory;
         let plan = PreviousPlan {
@@ -697,9 +713,13 @@ impl RecedingHorizon {
             self.step,
         )?;
         let mut opts = self.options.solve.clone();
-        // The start is the completed plan already: checking it is enough.
+        // The start is the completed plan already, and checking it is enough; unless a
+        // continuous variable the roll-out does not set (the n-dimensional mean bound's
+        // auxiliaries) leaves it infeasible as given, when branch and bound completes it again.
+        if planner.program.max_violation(&start.x) <= POINT_FEAS_TOL {
+            opts.start_effort = StartEffort::CheckFeasibility;
+        }
         opts.initial_solution = Some(start.x);
-        opts.start_effort = StartEffort::CheckFeasibility;
         let solution = self.solver.solve(&planner.program, &opts)?;
         if usable(&solution) {
             attempt.solved = Some((planner, solution));

@@ -260,8 +260,8 @@ pub struct Planner {
 }
 
 impl Planner {
-    /// The same planner keeping only plans of cost at most `u`
-    /// ([`Model::add_objective_cutoff`]), compiled with the LP bounds of `cache`.
+    /// The same planner keeping only plans of cost at most `u` (the planners minimise their
+    /// cost; [`Model::add_objective_cutoff`]), compiled with the LP bounds of `cache`.
     ///
     /// Given a plan known to cost `u` (a completed warm start), every optimal plan survives,
     /// and Big-M and presolve work over the smaller set of states such plans reach: the
@@ -269,12 +269,12 @@ impl Planner {
     /// near are dropped with their binaries. The events are not estimated again. Without a
     /// plan of cost `u` the program may be infeasible.
     ///
-    /// ```no_run
+    /// ```
     /// use riskcone::planners::{build, Method, PlannerCache, PlannerOptions};
     /// use riskcone::scene::synthetic;
     /// let scene = synthetic::generate(0, &Default::default()).unwrap();
     /// let planner = build(&scene, Method::Mta, &PlannerOptions::default()).unwrap();
-    /// // A plan of cost -10 is known (the optimum is -11.01): fewer binaries remain.
+    /// // A plan of cost -10 is known (the optimum is -11.01): 27 binaries remain of 46.
     /// let cut = planner.with_cutoff(-10.0, &PlannerCache::new()).unwrap();
     /// assert!(cut.binaries < planner.binaries);
     /// ```
@@ -382,7 +382,7 @@ impl PlannerCache {
 /// [`build_from`] reusing what `cache` holds from the previous build (see [`PlannerCache`]),
 /// and keeping this build's pieces in it.
 ///
-/// ```no_run
+/// ```
 /// use riskcone::planners::{build_cached, ego, Method, PlannerCache, PlannerOptions};
 /// use riskcone::scene::synthetic;
 /// let scene = synthetic::generate(0, &Default::default()).unwrap();

@@ -154,21 +154,15 @@ pub fn events_cached(
         .map(|&(j, t)| {
             let modes = mode_poses(scene, j, t, options.unimodal)?;
             let Some(cache) = cache else {
-                return Ok((
-                    0,
-                    polytope_modes(scene, method, options, frame, modes)?,
-                    false,
-                ));
+                let fresh = polytope_modes(scene, method, options, frame, modes)?;
+                return Ok((EventKey::default(), fresh, false));
             };
             let key = EventKey::of(scene, method, options, frame, &modes);
-            if let Some(hit) = cache.get(key) {
+            if let Some(hit) = cache.get(&key) {
                 return Ok((key, hit, true));
             }
-            Ok((
-                key,
-                polytope_modes(scene, method, options, frame, modes)?,
-                false,
-            ))
+            let fresh = polytope_modes(scene, method, options, frame, modes)?;
+            Ok((key, fresh, false))
         })
         .collect();
     let mut out = Vec::with_capacity(keys.len());
@@ -182,7 +176,7 @@ pub fn events_cached(
             misses += 1;
         }
         if cache.is_some() {
-            kept.insert(key, modes.clone());
+            kept.insert(key.hash, (key.bits, modes.clone()));
         }
         out.push(AvoidEvent {
             obstacle: j,
@@ -198,49 +192,57 @@ pub fn events_cached(
 }
 
 /// One (obstacle, step)'s cache key, modes, and whether they came from the cache.
-type Found = (u64, Vec<PolytopeMode>, bool);
+type Found = (EventKey, Vec<PolytopeMode>, bool);
 
-/// The fingerprint of everything one (obstacle, step)'s faces and moments depend on.
-struct EventKey;
+/// Everything one (obstacle, step)'s faces and moments depend on, bit for bit: the method,
+/// the face options, the footprint, the safe radius, the frame, and every mode's weight and
+/// sampled poses; with its hash for the lookup.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+struct EventKey {
+    hash: u64,
+    bits: Vec<u64>,
+}
 
 impl EventKey {
-    /// A 64-bit hash of the method, the face options, the footprint, the safe radius, the
-    /// frame and every mode's weight and sampled poses (bit for bit).
     fn of(
         scene: &Scene,
         method: Method,
         options: &PlannerOptions,
         frame: &Frame,
         modes: &[(f64, Vec<Pose>)],
-    ) -> u64 {
-        let mut h = std::collections::hash_map::DefaultHasher::new();
+    ) -> EventKey {
         let rect = scene.other_vehicle_rectangle();
-        (method as u8).hash(&mut h);
-        format!("{:?}", options.faces).hash(&mut h);
-        options.unimodal.hash(&mut h);
-        for v in [
-            rect.length,
-            rect.width,
-            scene.ego.safe_radius,
-            frame.origin.x,
-            frame.origin.y,
-        ]
-        .iter()
-        .chain(frame.rotation.iter())
-        {
-            v.to_bits().hash(&mut h);
-        }
-        modes.len().hash(&mut h);
+        let poses: usize = modes.iter().map(|(_, p)| p.len()).sum();
+        let mut bits = Vec::with_capacity(16 + 2 * modes.len() + 3 * poses);
+        bits.push(method as u64);
+        bits.push(options.faces as u64);
+        bits.push(u64::from(options.unimodal));
+        bits.extend(
+            [
+                rect.length,
+                rect.width,
+                scene.ego.safe_radius,
+                frame.origin.x,
+                frame.origin.y,
+            ]
+            .iter()
+            .chain(frame.rotation.iter())
+            .map(|v| v.to_bits()),
+        );
+        bits.push(modes.len() as u64);
         for (weight, poses) in modes {
-            weight.to_bits().hash(&mut h);
-            poses.len().hash(&mut h);
+            bits.push(weight.to_bits());
+            bits.push(poses.len() as u64);
             for p in poses {
-                p.x.to_bits().hash(&mut h);
-                p.y.to_bits().hash(&mut h);
-                p.yaw.to_bits().hash(&mut h);
+                bits.extend([p.x.to_bits(), p.y.to_bits(), p.yaw.to_bits()]);
             }
         }
-        h.finish()
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        bits.hash(&mut h);
+        EventKey {
+            hash: h.finish(),
+            bits,
+        }
     }
 }
 
@@ -250,8 +252,9 @@ impl EventKey {
 /// A receding-horizon loop on recorded predictions sees the same samples of an absolute step
 /// at every step until it passes: they are estimated once. Fresh predictions miss and are
 /// estimated as usual. After each build the cache holds exactly that build's events, so it
-/// never grows past one planner's worth. The key is a 64-bit hash of every input bit (a
-/// collision, about one in 10^15 for a thousand events, would reuse another event's moments).
+/// never grows past one planner's worth. An entry is found by a hash of every input bit and
+/// used only when those bits are equal too, so a hash collision cannot hand one event
+/// another's moments.
 #[derive(Debug, Default)]
 pub struct EventCache {
     inner: Mutex<EventCacheInner>,
@@ -259,7 +262,7 @@ pub struct EventCache {
 
 #[derive(Debug, Default)]
 struct EventCacheInner {
-    modes: HashMap<u64, Vec<PolytopeMode>>,
+    modes: HashMap<u64, (Vec<u64>, Vec<PolytopeMode>)>,
     last: EventCacheStats,
     total: EventCacheStats,
 }
@@ -294,11 +297,18 @@ impl EventCache {
         self.inner.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    fn get(&self, key: u64) -> Option<Vec<PolytopeMode>> {
-        self.lock().modes.get(&key).cloned()
+    fn get(&self, key: &EventKey) -> Option<Vec<PolytopeMode>> {
+        let inner = self.lock();
+        let (bits, modes) = inner.modes.get(&key.hash)?;
+        (*bits == key.bits).then(|| modes.clone())
     }
 
-    fn replace(&self, modes: HashMap<u64, Vec<PolytopeMode>>, reused: usize, estimated: usize) {
+    fn replace(
+        &self,
+        modes: HashMap<u64, (Vec<u64>, Vec<PolytopeMode>)>,
+        reused: usize,
+        estimated: usize,
+    ) {
         let mut inner = self.lock();
         inner.modes = modes;
         inner.last = EventCacheStats { reused, estimated };

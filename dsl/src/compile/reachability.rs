@@ -62,10 +62,10 @@ impl BoundOracleFactory for IntervalBounds {
 
 /// Propagate variable bounds through the zero and nonnegative rows of `p`.
 ///
-/// Each sweep first combines pairs of two-variable rows on the same two variables so that one
+/// First, pairs of two-variable rows on the same two variables are combined so that one
 /// variable cancels (Fourier-Motzkin on pairs: the authors' diamond limits bound each velocity
-/// only jointly, `v_y - s v_x <= 0` with `v_y + s v_x <= b` gives `v_y <= b / 2`), then
-/// tightens every variable from each row in turn.
+/// only jointly, `v_y - s v_x <= 0` with `v_y + s v_x <= b` gives `v_y <= b / 2`); then each
+/// sweep tightens every variable from each row in turn.
 pub fn propagate(p: &ConeProgram, sweeps: usize) -> VariableIntervals {
     let mut lower: Vec<f64> = p.variables.iter().map(|v| v.lower).collect();
     let mut upper: Vec<f64> = p.variables.iter().map(|v| v.upper).collect();
@@ -81,9 +81,11 @@ pub fn propagate(p: &ConeProgram, sweeps: usize) -> VariableIntervals {
         }
         start += cone.dim();
     }
+    // The combined rows do not depend on the box: one pass gives all they can.
     let pairs = two_variable_rows(&rows, &linear, &p.b);
+    eliminate_pairs(&pairs, &mut lower, &mut upper);
     for _ in 0..sweeps {
-        let mut changed = eliminate_pairs(&pairs, &mut lower, &mut upper);
+        let mut changed = false;
         for &(r, equality) in &linear {
             let row = &rows[r];
             let b = p.b[r];
@@ -178,9 +180,8 @@ fn two_variable_rows(
 }
 
 /// For every two rows on the same pair whose coefficients of one variable have opposite signs,
-/// the positive combination that cancels it bounds the other; true when a bound moved.
-fn eliminate_pairs(pairs: &[Vec<PairRow>], lower: &mut [f64], upper: &mut [f64]) -> bool {
-    let mut changed = false;
+/// the positive combination that cancels it bounds the other.
+fn eliminate_pairs(pairs: &[Vec<PairRow>], lower: &mut [f64], upper: &mut [f64]) {
     for group in pairs {
         for (i, r) in group.iter().enumerate() {
             for s in &group[i + 1..] {
@@ -194,26 +195,30 @@ fn eliminate_pairs(pairs: &[Vec<PairRow>], lower: &mut [f64], upper: &mut [f64])
                     let (lr, ls) = (as_.abs(), ar.abs());
                     let coef = lr * r.a[keep] + ls * s.a[keep];
                     let rhs = lr * r.b + ls * s.b;
-                    // Cancellation leaves round-off, not a coefficient.
+                    // Nearly parallel rows: the remaining coefficient is mostly round-off, and
+                    // the bound would be too.
                     let scale = lr * r.a[keep].abs() + ls * s.a[keep].abs();
-                    if coef.abs() <= 1e-12 * scale || !rhs.is_finite() {
+                    if coef.abs() < 1e-8 * scale || !rhs.is_finite() {
                         continue;
                     }
                     let bound = rhs / coef;
                     let j = r.j[keep];
-                    let slack = 1e-12 * (1.0 + bound.abs());
-                    if coef > 0.0 && bound < upper[j] - slack {
+                    // Outward by the round-off of forming coef and rhs (a few ulps of each
+                    // term, carried through the division), so the bound stays valid.
+                    let rounding = 4.0
+                        * f64::EPSILON
+                        * (lr * r.b.abs() + ls * s.b.abs() + bound.abs() * scale)
+                        / coef.abs();
+                    let slack = rounding + 1e-12 * (1.0 + bound.abs());
+                    if coef > 0.0 && bound + slack < upper[j] {
                         upper[j] = bound + slack;
-                        changed = true;
-                    } else if coef < 0.0 && bound > lower[j] + slack {
+                    } else if coef < 0.0 && bound - slack > lower[j] {
                         lower[j] = bound - slack;
-                        changed = true;
                     }
                 }
             }
         }
     }
-    changed
 }
 
 #[cfg(test)]
