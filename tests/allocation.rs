@@ -14,7 +14,9 @@
 //! - the risk the code says a face uses is the eps at which that face's Lemma 1 row is tight
 //!   at the plan (same independent moments and quantile);
 //! - Monte Carlo: the joint collision probability of the optimised plan on fresh draws from the
-//!   fitted mixture stays within eps (its 95 % interval starts below eps).
+//!   fitted mixture stays within eps (its 95 % interval starts below eps);
+//! - the re-solves cut off at the best cost so far (`IraOptions::cutoff`) reach the optimum of
+//!   the same allocation solved without the cutoff (a second method).
 
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 use riskcone::planners::allocation::{
@@ -207,6 +209,37 @@ fn iterative_allocation_on_a_synthetic_scene() {
         report.p_collision_fitted_ci
     );
     assert!(report.p_collision_ci.0 <= scene.risk.epsilon);
+}
+
+#[test]
+fn the_cutoff_keeps_each_re_solves_optimum() {
+    let scene = synthetic();
+    let opts = PlannerOptions::default();
+    for method in [Method::Mta, Method::Cvarr] {
+        // The first re-solve's allocation depends only on the uniform solve, which the cutoff
+        // does not touch: both runs solve the same program at iteration 1.
+        let cut = iterative_allocation(&scene, method, &opts, &ira_options(1)).unwrap();
+        let plain = iterative_allocation(
+            &scene,
+            method,
+            &opts,
+            &IraOptions {
+                cutoff: false,
+                ..ira_options(1)
+            },
+        )
+        .unwrap();
+        assert_eq!(cut.iterations.len(), 2, "{method:?}: {}", cut.stop);
+        assert_eq!(plain.iterations.len(), 2, "{method:?}: {}", plain.stop);
+        let (it_cut, it_plain) = (&cut.iterations[1], &plain.iterations[1]);
+        assert_eq!(it_cut.allocation, it_plain.allocation);
+        let (c, p) = (it_cut.cost.unwrap(), it_plain.cost.unwrap());
+        assert!(
+            (c - p).abs() <= 1e-5 * (1.0 + p.abs()),
+            "{method:?}: cut {c} vs plain {p}"
+        );
+        check_allocations(&scene, &cut);
+    }
 }
 
 #[test]

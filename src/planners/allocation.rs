@@ -40,7 +40,9 @@ use riskcone_dsl::uncertainty::Gaussian;
 use riskcone_dsl::{ConeProgram, StatementBody, VarKind};
 use serde::{Deserialize, Serialize};
 
-use super::{build_with_allocation, default_solver, solve, Method, PlanResult, Planner};
+use super::{
+    build_with_allocation_cached, default_solver, solve, Method, PlanResult, Planner, PlannerCache,
+};
 use super::{PlannerError, PlannerOptions};
 use crate::scene::Scene;
 
@@ -66,6 +68,11 @@ pub struct IraOptions {
     pub active_tol: f64,
     /// Options of every solve (the previous plan is added as `initial_solution`).
     pub solve: SolveOptions,
+    /// Cut every re-solve off at the best cost so far (default true). The best plan stays
+    /// feasible under the next allocation (slack rows keep at least the risk they use), so
+    /// every better plan survives, and Big-M and presolve work over the states such plans
+    /// reach ([`Planner::with_cutoff`]): fewer binaries and nodes.
+    pub cutoff: bool,
 }
 
 impl Default for IraOptions {
@@ -76,6 +83,7 @@ impl Default for IraOptions {
             rel_tol: 1e-4,
             active_tol: 1e-3,
             solve: super::default_solve_options(1e-6, Some(60.0)),
+            cutoff: true,
         }
     }
 }
@@ -274,7 +282,7 @@ pub struct JointStatement<'a> {
 
 /// The planner's joint avoidance statement.
 ///
-/// Errors: the planner's model has none (not one built by [`build_with_allocation`]).
+/// Errors: the planner's model has none (not one built by [`build_with_allocation`](super::build_with_allocation)).
 pub fn joint_statement(planner: &Planner) -> Result<JointStatement<'_>, PlannerError> {
     planner
         .model
@@ -540,7 +548,8 @@ fn face_uses(
 /// that single iterate. A later solve without a plan, or worse than the best, ends the loop.
 ///
 /// Errors: the scenario method (no risk to allocate), `alpha`/`active_tol` outside (0, 1), a
-/// negative or NaN `rel_tol`, and the errors of [`build_with_allocation`] and [`solve`].
+/// negative or NaN `rel_tol`, and the errors of
+/// [`build_with_allocation`](super::build_with_allocation) and [`solve`].
 pub fn iterative_allocation(
     scene: &Scene,
     method: Method,
@@ -649,7 +658,11 @@ fn iterate(
     start: Instant,
 ) -> Result<IraResult, PlannerError> {
     let eps = scene.risk.epsilon;
-    let planner = build_with_allocation(scene, method, options, JointAllocation::Uniform)?;
+    // Only the rows' eps change from one iteration to the next: the events and the Big-M
+    // bounds carry over.
+    let cache = PlannerCache::new();
+    let planner =
+        build_with_allocation_cached(scene, method, options, JointAllocation::Uniform, &cache)?;
     let weights = mode_weights(&planner)?;
     let allocation = joint_statement(&planner)?.eps.to_vec();
     let (uniform, x) = solve_point(&planner, backend, &ira.solve)?;
@@ -716,25 +729,51 @@ fn iterate(
             ira.alpha,
             ira.active_tol,
         );
-        let planner = build_with_allocation(
+        let uncut = build_with_allocation_cached(
             scene,
             method,
             options,
             JointAllocation::PerEventMode(next.clone()),
+            &cache,
         )?;
         let face_used = face_uses(&best.planner, &best.x)?;
-        let events = joint_statement(&planner)?.events;
-        let x0 = seed(
-            &planner.program,
-            &best.planner.program,
-            &best.x,
-            events,
-            &best.uses,
-            &face_used,
-        );
-        let mut opts = ira.solve.clone();
-        opts.initial_solution = Some(x0);
-        let (result, x) = solve_point(&planner, backend, &opts)?;
+        let solve_seeded = |planner: &Planner| -> Result<(PlanResult, Vec<f64>), PlannerError> {
+            let events = joint_statement(planner)?.events;
+            let x0 = seed(
+                &planner.program,
+                &best.planner.program,
+                &best.x,
+                events,
+                &best.uses,
+                &face_used,
+            );
+            let mut opts = ira.solve.clone();
+            opts.initial_solution = Some(x0);
+            solve_point(planner, backend, &opts)
+        };
+        // The cutoff sits a little above the best cost (the seed is feasible to solver
+        // accuracy); without a plan under it, the uncut program is solved.
+        let cut = if ira.cutoff {
+            uncut
+                .with_cutoff(best_cost + 1e-4 * (1.0 + best_cost.abs()), &cache)
+                .ok()
+        } else {
+            None
+        };
+        let mut solved = None;
+        if let Some(cut) = cut {
+            let (result, x) = solve_seeded(&cut)?;
+            if !x.is_empty() {
+                solved = Some((cut, result, x));
+            }
+        }
+        let (planner, result, x) = match solved {
+            Some(s) => s,
+            None => {
+                let (result, x) = solve_seeded(&uncut)?;
+                (uncut, result, x)
+            }
+        };
         let uses = if x.is_empty() {
             Vec::new()
         } else {

@@ -491,6 +491,29 @@ pub fn build_with_allocation(
     )
 }
 
+/// [`build_with_allocation`] reusing what `cache` holds (see [`PlannerCache`]): between
+/// iterations of a risk allocation only the eps of the rows change, so every event and every
+/// Big-M bound carries over.
+pub(crate) fn build_with_allocation_cached(
+    scene: &Scene,
+    method: Method,
+    options: &PlannerOptions,
+    allocation: JointAllocation,
+    cache: &PlannerCache,
+) -> Result<Planner, PlannerError> {
+    build_model(
+        scene,
+        method,
+        options,
+        &ego::initial_state(scene),
+        allocation,
+        Reuse {
+            cache: Some(cache),
+            interval_bounds: false,
+        },
+    )
+}
+
 /// The planner from the ego state `x0` with `allocation`: what [`build`], [`build_from`],
 /// [`build_cached`] and [`build_with_allocation`] share.
 fn build_model(
