@@ -282,7 +282,8 @@ pub struct JointStatement<'a> {
 
 /// The planner's joint avoidance statement.
 ///
-/// Errors: the planner's model has none (not one built by [`build_with_allocation`](super::build_with_allocation)).
+/// Errors: the planner's model has none (not one built by
+/// [`build_with_allocation`](super::build_with_allocation)).
 pub fn joint_statement(planner: &Planner) -> Result<JointStatement<'_>, PlannerError> {
     planner
         .model
