@@ -419,7 +419,7 @@ pub fn build_cached(
     )
 }
 
-/// [`build_cached`] without a cutoff and with Big-M from interval propagation
+/// [`build_cached`] with Big-M from interval propagation
 /// ([`IntervalBounds`](riskcone_dsl::compile::reachability::IntervalBounds)) instead of LP
 /// bounds: no LP is solved, and the constants are valid but looser, so the relaxation is
 /// weaker. For work where only the integer-fixed program matters (completing a warm start into
