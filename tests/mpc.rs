@@ -105,7 +105,7 @@ fn synthetic_world_loop() {
         eprintln!(
             "step {}: {} binaries, cost {:?}, nodes warm/cold {}/{}",
             s.step,
-            s.binaries,
+            s.warm.binaries,
             s.warm.cost,
             s.warm.nodes,
             s.cold.as_ref().unwrap().nodes,

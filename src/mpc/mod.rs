@@ -215,10 +215,9 @@ struct CutoffAttempt {
 /// binaries it can).
 const CUTOFF_SLACK: f64 = 1e-4;
 
-/// What a step's warm builds took from the previous steps, summed over the step's builds: the
-/// quick one that completes the warm start and the cut-off compile, and the build without a
-/// cutoff when the step falls back to it (whose events then count as reused, having been
-/// estimated by the quick build).
+/// What a step's warm builds took from the previous steps, summed over the step's builds and
+/// compiles: the quick build that completes the warm start, the cut-off compile of its model,
+/// and its compile without a cutoff when the step falls back to that.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ReuseInfo {
     /// One-sided Big-M LP bounds proven from a stored dual certificate.
@@ -265,9 +264,7 @@ pub struct MpcStep {
     pub warm_start: Option<WarmInfo>,
     /// What the warm build reused.
     pub reuse: ReuseInfo,
-    /// Binary variables of the step's program.
-    pub binaries: usize,
-    /// Rows of the step's program.
+    /// Rows of the step's program (its binaries are `warm.binaries`).
     pub rows: usize,
     /// The input applied.
     pub input: [f64; 2],
@@ -505,6 +502,7 @@ impl RecedingHorizon {
         let mut extra_solve_s = 0.0;
         let mut warm_info = None;
         let mut done = None;
+        let mut quick_model = None;
         let same_horizon = self
             .previous
             .as_ref()
@@ -538,11 +536,17 @@ impl RecedingHorizon {
             info.cutoff_fallback = attempt.solved.is_none();
             warm_info = Some(info);
             done = attempt.solved;
+            quick_model = Some(quick);
         }
         let (planner, sol) = match done {
             Some(d) => d,
             None => {
-                let (planner, warm_start) = self.prepare(predictions)?;
+                // After a failed cutoff the quick build's model is compiled again with LP
+                // bounds: the model and its events are not built twice.
+                let (planner, warm_start) = match quick_model {
+                    Some(quick) => self.recompiled(predictions, &quick)?,
+                    None => self.prepare(predictions)?,
+                };
                 build_time_s += planner.compile_time_s;
                 if warm_info.is_none() {
                     warm_info = warm_start
@@ -631,7 +635,6 @@ impl RecedingHorizon {
             cold,
             warm_start: warm_info,
             reuse,
-            binaries: planner.binaries,
             rows: planner.rows,
             input,
             fallback,
@@ -656,6 +659,32 @@ impl RecedingHorizon {
         self.state = next;
         self.step += 1;
         Ok(record_step)
+    }
+
+    /// The model of `quick` compiled with the cache's LP bounds (what [`Self::prepare`] would
+    /// build), and the warm start for it.
+    fn recompiled(
+        &self,
+        predictions: &Predictions,
+        quick: &Planner,
+    ) -> Result<(Planner, Option<WarmStart>), MpcError> {
+        let planner = quick.with_lp_bounds(&self.cache)?;
+        let warm = self
+            .previous
+            .as_ref()
+            .map(|prev| {
+                warm::shifted(
+                    prev,
+                    &planner.program,
+                    &planner.trajectory,
+                    &predictions.scene,
+                    &predictions.mode_ids,
+                    &self.state,
+                    self.step,
+                )
+            })
+            .transpose()?;
+        Ok((planner, warm))
     }
 
     /// Complete the warm start `warm` of `base` into a plan (branch and bound's incumbent from

@@ -284,6 +284,25 @@ impl Planner {
         let start = Instant::now();
         let mut model = self.model.clone();
         model.add_objective_cutoff(u)?;
+        self.compiled(model, cache, start)
+    }
+
+    /// The same model compiled with the LP bounds of `cache` (for a planner from
+    /// [`build_quick`], the program [`build_cached`] would make, without building the model
+    /// and its events again).
+    ///
+    /// Errors: a compile error.
+    pub fn with_lp_bounds(&self, cache: &PlannerCache) -> Result<Planner, PlannerError> {
+        self.compiled(self.model.clone(), cache, Instant::now())
+    }
+
+    /// `model` (this planner's, perhaps with more statements) compiled with `cache`'s bounds.
+    fn compiled(
+        &self,
+        model: Model,
+        cache: &PlannerCache,
+        start: Instant,
+    ) -> Result<Planner, PlannerError> {
         let program = model.compile_with(&cache.bounds)?;
         Ok(Planner {
             method: self.method,
@@ -646,6 +665,19 @@ mod tests {
         let below = planner.with_cutoff(best - slack, &cache).unwrap();
         assert_eq!(optimum(&below.program).0, Status::Infeasible);
         assert!(planner.with_cutoff(f64::NAN, &cache).is_err());
+    }
+
+    #[test]
+    fn a_quick_build_compiled_with_lp_bounds_is_the_cached_build() {
+        let scene = small_scene();
+        let opts = PlannerOptions::default();
+        let x0 = ego::initial_state(&scene);
+        let quick = build_quick(&scene, Method::Mta, &opts, &x0, &PlannerCache::new()).unwrap();
+        let recompiled = quick.with_lp_bounds(&PlannerCache::new()).unwrap();
+        // The reference: the same step built from scratch through the LP bounds.
+        let cached = build_cached(&scene, Method::Mta, &opts, &x0, &PlannerCache::new()).unwrap();
+        assert_eq!(recompiled.program, cached.program);
+        assert!(recompiled.binaries <= quick.binaries);
     }
 
     #[test]
