@@ -112,3 +112,80 @@ fn the_square_is_avoided_through_its_nearest_face() -> Result<(), Box<dyn std::e
     assert!((objective - cost).abs() < 1e-6, "{objective} vs {cost}");
     Ok(())
 }
+
+/// `disjunction = hull` in `model!` is `AvoidSpec::disjunction(Disjunction::Hull)` in the
+/// builder, for a joint budget and for `avoid each`; the hull program is a different program
+/// (copies of `p` per face) with the same optimum, the closed form above.
+#[test]
+fn the_hull_clause_is_the_builders_hull_with_the_same_optimum(
+) -> Result<(), Box<dyn std::error::Error>> {
+    let obstacles = [square()];
+    let builder = |spec: AvoidSpec| -> Result<(ConeProgram, VarVec), ModelError> {
+        let mut m = Model::new();
+        let p = m.add_vector_bounded("p", &dvector![-10.0, -10.0], &dvector![10.0, 10.0])?;
+        let event = AvoidEvent {
+            obstacle: 0,
+            step: 1,
+            q: VecExpr::homogeneous(&p),
+            polytope: square(),
+        };
+        m.add_avoid("square", vec![event], spec)?;
+        m.minimize((p.expr() - dvector![0.2, 0.1]).sum_squares());
+        Ok((m.compile()?, p))
+    };
+    let spec = AvoidSpec::cvar(0.05).robust(MomentBeta::split(1e-3)?);
+    let (hull, p) = builder(spec.clone().disjunction(Disjunction::Hull))?;
+    let (big_m, _) = builder(spec.clone())?;
+
+    let joint = riskcone::model! {
+        var p[2] in [-10, 10];
+        avoid "square" with cvar(eps = 0.05), robust(beta = 1e-3), disjunction = hull
+            for j in 0..1, t in 1..2 {
+                q = [p[0], p[1], 1],
+                polytope = obstacles[j]
+            };
+        minimize (p[0] - 0.2)^2 + (p[1] - 0.1)^2;
+    }?;
+    assert_eq!(joint.model.compile()?, hull);
+
+    // `avoid each` with one event is the same statement; an expression of type Disjunction
+    // is accepted too.
+    let chosen = Disjunction::Hull;
+    let each = riskcone::model! {
+        var p[2] in [-10, 10];
+        avoid each "square" with cvar(eps = 0.05), robust(beta = 1e-3), disjunction = chosen
+            for j in 0..1, t in 1..2 {
+                q = [p[0], p[1], 1],
+                polytope = obstacles[j]
+            };
+        minimize (p[0] - 0.2)^2 + (p[1] - 0.1)^2;
+    }?;
+    assert_eq!(each.model.compile()?, hull);
+
+    // `disjunction = big_m` is the default program.
+    let explicit_big_m = riskcone::model! {
+        var p[2] in [-10, 10];
+        avoid "square" with cvar(eps = 0.05), robust(beta = 1e-3), disjunction = big_m
+            for j in 0..1, t in 1..2 {
+                q = [p[0], p[1], 1],
+                polytope = obstacles[j]
+            };
+        minimize (p[0] - 0.2)^2 + (p[1] - 0.1)^2;
+    }?;
+    assert_eq!(explicit_big_m.model.compile()?, big_m);
+
+    assert_ne!(hull, big_m);
+    assert!(hull
+        .groups
+        .iter()
+        .all(|g| g.disjunction == Disjunction::Hull));
+    assert!(hull.n > big_m.n);
+    let sol = BranchAndBound::new().solve(&hull, &SolveOptions::default())?;
+    assert_eq!(sol.status, Status::Optimal);
+    let (px, py) = (sol.value(p[0]), sol.value(p[1]));
+    assert!(
+        (px - EXPECTED.0).abs() < 1e-6 && (py - EXPECTED.1).abs() < 1e-6,
+        "p = ({px}, {py}), expected {EXPECTED:?}"
+    );
+    Ok(())
+}

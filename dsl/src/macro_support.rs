@@ -5,6 +5,7 @@
 use crate::dynamics::Trajectory;
 use crate::error::ModelError;
 use crate::expr::{AffExpr, VecExpr};
+use crate::options::Disjunction;
 use crate::risk::UncertainPolytope;
 use std::cell::RefCell;
 use std::ops::{Bound, RangeBounds};
@@ -139,6 +140,34 @@ impl AsPolytope for &UncertainPolytope {
 /// `polytope = p`: the polytope `p` (by reference, so `obstacles[j]` is not moved).
 pub fn as_polytope<P: AsPolytope + ?Sized>(p: &P) -> UncertainPolytope {
     p.as_polytope()
+}
+
+/// A value that can stand for `disjunction = ..` of an `avoid` statement.
+#[diagnostic::on_unimplemented(
+    message = "`disjunction = ..` needs a `Disjunction`, found `{Self}`",
+    label = "not a `Disjunction`",
+    note = "write `disjunction = hull`, `disjunction = big_m`, or a value of type `riskcone::dsl::Disjunction`"
+)]
+pub trait AsDisjunction {
+    /// The disjunction.
+    fn as_disjunction(&self) -> Disjunction;
+}
+
+impl AsDisjunction for Disjunction {
+    fn as_disjunction(&self) -> Disjunction {
+        *self
+    }
+}
+
+impl AsDisjunction for &Disjunction {
+    fn as_disjunction(&self) -> Disjunction {
+        **self
+    }
+}
+
+/// `disjunction = d`: the statement's disjunction `Some(d)`.
+pub fn as_disjunction<D: AsDisjunction + ?Sized>(d: &D) -> Option<Disjunction> {
+    Some(d.as_disjunction())
 }
 
 /// A value that can stand for `q = ..` of a `risk` or `avoid` statement: the affine map

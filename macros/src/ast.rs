@@ -165,6 +165,16 @@ pub enum BigMSpec {
     Tightest(Expr),
 }
 
+/// The `disjunction = ..` clause of an avoid statement.
+pub enum DisjunctionSpec {
+    /// `disjunction = big_m`: the paper's Big-M rows.
+    BigM,
+    /// `disjunction = hull`: the convex-hull (perspective) form.
+    Hull,
+    /// `disjunction = expr`, any expression of type `Disjunction`.
+    Expr(Expr),
+}
+
 /// The `with ...` clauses of a risk or avoid statement.
 pub struct RiskClauses {
     /// Chance or CVaR.
@@ -175,6 +185,8 @@ pub struct RiskClauses {
     pub moments: MomentsSpec,
     /// Big-M (avoid only).
     pub big_m: Option<(Ident, BigMSpec)>,
+    /// Big-M or hull (avoid only); `None` follows the model's compile options.
+    pub disjunction: Option<(Ident, DisjunctionSpec)>,
     /// `allocation = expr` (a `JointAllocation` for joint avoid, a `ModeAllocation` otherwise).
     pub allocation: Option<(Ident, Expr)>,
 }

@@ -532,9 +532,35 @@ impl Expander<'_> {
             };
         };
         let span = a.keyword.span();
+        let dsl = self.p.dsl();
+        let disjunction = match &a.clauses.disjunction {
+            None => quote!(::std::option::Option::None),
+            Some((_, DisjunctionSpec::BigM)) => {
+                quote!(::std::option::Option::Some(#dsl::Disjunction::BigM))
+            }
+            Some((_, DisjunctionSpec::Hull)) => {
+                quote!(::std::option::Option::Some(#dsl::Disjunction::Hull))
+            }
+            Some((_, DisjunctionSpec::Expr(e))) => {
+                // Spanned on the user's expression, so a value of the wrong type is reported
+                // there.
+                let as_disjunction = respan(quote!(#support::as_disjunction), e.span());
+                quote_spanned!(e.span()=> #as_disjunction(&(#e)))
+            }
+        };
         let inner = if a.each {
             let spec = self.spec(&a.clauses, &label);
-            quote!(#event __rc_model.avoid(#label, __rc_event, #spec, #big_m)?;)
+            quote! {
+                #event
+                __rc_model.add_avoid(
+                    #label,
+                    ::std::vec![__rc_event],
+                    #risk::AvoidSpec {
+                        disjunction: #disjunction,
+                        ..#risk::AvoidSpec::single_event(&#spec, #big_m)
+                    },
+                )?;
+            }
         } else {
             quote!(#event __rc_events.push(__rc_event);)
         };
@@ -566,7 +592,7 @@ impl Expander<'_> {
                         allocation: #allocation,
                         moments: #moments,
                         big_m: #big_m,
-                        disjunction: ::std::option::Option::None,
+                        disjunction: #disjunction,
                     },
                 )?;
             }

@@ -169,6 +169,7 @@ use proc_macro::TokenStream;
 /// clause     := "trusted"
 ///             | ("robust" | "robust_nd") "(" beta ")"
 ///             | "big_m" "=" ("derived" | "tightest" "(" expr ")" | expr)
+///             | "disjunction" "=" ("big_m" | "hull" | expr)        // expr: a Disjunction
 ///             | "allocation" "=" expr
 /// beta       := "beta" "=" expr                                 // split equally
 ///             | "beta_mean" "=" expr "," "beta_cov" "=" expr    // (either order)
@@ -198,6 +199,12 @@ use proc_macro::TokenStream;
 /// - Moments are trusted unless `robust(..)` (one-dimensional mean bound) or `robust_nd(..)`
 ///   (n-dimensional) is given; `big_m` (avoid only) defaults to `derived`; a later clause of
 ///   the same kind replaces an earlier one.
+/// - `disjunction` (avoid only) writes the statement's "outside one face" disjunction as the
+///   paper's Big-M rows (`big_m`) or as the convex hull (`hull`, [`Disjunction::Hull`]:
+///   tighter relaxation, more rows); without it the model's `CompileOptions::disjunction`
+///   decides (default Big-M). It sets `AvoidSpec::disjunction`.
+///
+/// [`Disjunction::Hull`]: https://docs.rs/riskcone-dsl/latest/riskcone_dsl/enum.Disjunction.html
 /// - `presolve = false;` turns the compiler's presolve off (`Model::set_compile_options`).
 /// - `crate = path;` names the facade when it is renamed (`crate = ::my_riskcone;`): the
 ///   expansion names `path::dsl::...` only.

@@ -694,9 +694,17 @@ const CLAUSES: &[&str] = &[
     "robust_nd(..)",
     "trusted",
     "big_m = ..",
+    "disjunction = ..",
     "allocation = ..",
 ];
-const CLAUSE_KEYWORDS: &[&str] = &["robust", "robust_nd", "trusted", "big_m", "allocation"];
+const CLAUSE_KEYWORDS: &[&str] = &[
+    "robust",
+    "robust_nd",
+    "trusted",
+    "big_m",
+    "disjunction",
+    "allocation",
+];
 
 /// `` (did you mean `big_m`?)`` when `key` is one or two edits from a known name.
 fn did_you_mean(key: &Ident, known: &[&str]) -> String {
@@ -786,6 +794,7 @@ fn parse_clauses(input: ParseStream) -> syn::Result<RiskClauses> {
         eps,
         moments: MomentsSpec::Trusted,
         big_m: None,
+        disjunction: None,
         allocation: None,
     };
     while input.peek(Token![,]) {
@@ -843,6 +852,30 @@ fn parse_clauses(input: ParseStream) -> syn::Result<RiskClauses> {
                     BigMSpec::User(Expr::parse_without_eager_brace(input)?)
                 };
                 clauses.big_m = Some((key, spec));
+            }
+            "disjunction" => {
+                let usage = "write `disjunction = hull`, `disjunction = big_m` or \
+                             `disjunction = <Disjunction>`";
+                input
+                    .parse::<Token![=]>()
+                    .map_err(|e| syn::Error::new(e.span(), format!("expected `=`: {usage}")))?;
+                let word = if input.peek(Ident) && !input.peek2(Token![::]) {
+                    Some(input.fork().parse::<Ident>()?.to_string())
+                } else {
+                    None
+                };
+                let spec = match word.as_deref() {
+                    Some("hull") => {
+                        input.parse::<Ident>()?;
+                        DisjunctionSpec::Hull
+                    }
+                    Some("big_m") => {
+                        input.parse::<Ident>()?;
+                        DisjunctionSpec::BigM
+                    }
+                    _ => DisjunctionSpec::Expr(Expr::parse_without_eager_brace(input)?),
+                };
+                clauses.disjunction = Some((key, spec));
             }
             "allocation" => {
                 input.parse::<Token![=]>().map_err(|e| {

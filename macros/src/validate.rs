@@ -609,6 +609,14 @@ impl Checker<'_> {
             }
             _ => {}
         }
+        if let Some((key, _)) = &c.disjunction {
+            if !avoid {
+                self.err_at(
+                    key,
+                    "disjunction belongs to avoid statements: remove it here",
+                )
+            }
+        }
     }
 
     fn avoid(&mut self, a: &AvoidItem) {

@@ -1,7 +1,7 @@
 //! Which integers a node branches on, and its children.
 //!
 //! With one-hot groups ([`ConeProgram::groups`]) the search branches on a whole group: the
-//! fractional group of the earliest time step (ties: the most fractional, `1 - max_i x_i`), one
+//! most fractional group (`1 - max_i x_i` largest; ties: the earliest time step), one
 //! child per free face with that face's binary fixed to 1 and the group's other free binaries
 //! to 0; a group with more than [`FACE_CHILDREN_MAX`] free faces is split SOS1-style into two
 //! halves instead (one child fixes the first half to 0, the other the second). Otherwise it
@@ -40,7 +40,7 @@ pub const FACE_CHILDREN_MAX: usize = 4;
 /// How branch and bound chooses what to branch on.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum BranchingRule {
-    /// Branch on one-hot groups when the program has verified ones (earliest step first),
+    /// Branch on one-hot groups when the program has verified ones (most fractional first),
     /// otherwise on the most fractional integer.
     #[default]
     Auto,
@@ -114,7 +114,7 @@ pub(crate) struct Branching {
 
 /// The cone a row belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum RowCone {
+pub(crate) enum RowCone {
     Zero,
     Nonnegative,
     /// The head of a second-order cone of this dimension.
@@ -125,7 +125,7 @@ enum RowCone {
 }
 
 /// The [`RowCone`] of every row.
-fn row_cones(program: &ConeProgram) -> Vec<RowCone> {
+pub(crate) fn row_cones(program: &ConeProgram) -> Vec<RowCone> {
     let mut kind = Vec::with_capacity(program.m());
     for cone in &program.cones {
         match cone {
@@ -360,8 +360,9 @@ impl Branching {
         }
     }
 
-    /// The fractional group of the earliest step among those `eligible` (ties: the most
-    /// fractional, `1 - max x`; then program order).
+    /// The most fractional group (`1 - max x` largest) among those `eligible` (ties: the
+    /// earliest step, then program order). On scene 1's four planners this took the trees
+    /// from 26/28/29/34 nodes (earliest step first) to 8 each.
     fn pick_group(
         &self,
         xint: &[f64],
@@ -370,11 +371,8 @@ impl Branching {
         int_tol: f64,
         eligible: impl Fn(usize) -> bool,
     ) -> Option<usize> {
-        let mut best: Option<(usize, usize, f64)> = None;
+        let mut best: Option<(usize, f64)> = None;
         for (gi, g) in self.groups.iter().enumerate() {
-            if best.is_some_and(|(_, step, _)| g.step > step) {
-                break;
-            }
             if !eligible(gi) || !self.fractional_group(g, xint, lower, upper, int_tol) {
                 continue;
             }
@@ -385,11 +383,11 @@ impl Branching {
                 .filter(|&k| lower[k] < upper[k])
                 .fold(f64::NEG_INFINITY, |m, k| m.max(xint[k]));
             let score = 1.0 - max_x;
-            if best.map_or(true, |(_, _, s)| score > s) {
-                best = Some((gi, g.step, score));
+            if best.map_or(true, |(_, s)| score > s) {
+                best = Some((gi, score));
             }
         }
-        best.map(|(gi, _, _)| gi)
+        best.map(|(gi, _)| gi)
     }
 
     /// Children of a node whose point is integral within the tolerance but not settled by
@@ -660,7 +658,7 @@ mod tests {
     }
 
     #[test]
-    fn earliest_fractional_group_then_most_fractional_wins() {
+    fn most_fractional_group_wins_then_earliest_step() {
         let mut m = Model::new();
         let z = m.add_binary_vector("z", 6).unwrap();
         for g in 0..3 {
@@ -677,14 +675,18 @@ mod tests {
             rows: vec![Vec::new(); 2],
             ..Default::default()
         };
-        // Steps 3, 1, 1: the step-1 groups come first; of those, the second is more fractional.
+        // Steps 3, 1, 1. The most fractional group wins whatever its step: the step-3 group
+        // (1 - max x = 0.5) over 0.2 and 0.4.
         p.groups = vec![group(0, 3), group(2, 1), group(4, 1)];
         let br = branching_of(&p, BranchingRule::Auto);
         let (lo, up) = (vec![0.0; 6], vec![1.0; 6]);
-        let x = [0.5, 0.5, 0.2, 0.8, 0.4, 0.6];
-        let kids = br.branch(&Node::root(), 0.0, &x, &lo, &up, 1e-6, &[None; 3], &x);
-        let ks: Vec<u32> = kids[0].changes.iter().map(|c| c.k).collect();
-        assert_eq!(ks, vec![4, 5]);
+        let chosen = |x: [f64; 6]| -> Vec<u32> {
+            let kids = br.branch(&Node::root(), 0.0, &x, &lo, &up, 1e-6, &[None; 3], &x);
+            kids[0].changes.iter().map(|c| c.k).collect()
+        };
+        assert_eq!(chosen([0.5, 0.5, 0.2, 0.8, 0.4, 0.6]), vec![0, 1]);
+        // A tie (0.5 each for the step-3 and the third group): the earlier step wins.
+        assert_eq!(chosen([0.5, 0.5, 0.2, 0.8, 0.5, 0.5]), vec![4, 5]);
     }
 
     #[test]

@@ -28,7 +28,7 @@
 //! - **Selection.** Depth first until the first incumbent, then best bound, deeper and newer
 //!   nodes first among equal bounds (so the search dives from the best node).
 //! - **Branching** ([`BranchingRule`]): on one-hot groups when the program has verified ones
-//!   (one child per face, earliest time step first), otherwise on the most fractional integer.
+//!   (one child per face, the most fractional group first), otherwise on the most fractional integer.
 //!   Groups whose point already satisfies one face's Big-M rows (*repairable*) come last; a
 //!   node whose fractional groups are all repairable tries the repaired point at once, which
 //!   settles it when it is as good as the node's bound (obstacles that do not matter at a node
@@ -101,6 +101,7 @@ mod prepare;
 pub(crate) mod propagate;
 mod relaxation;
 mod search;
+mod structure;
 
 pub use branching::{BranchingRule, FACE_CHILDREN_MAX};
 pub use clarabel_relaxation::{ClarabelRelaxation, ClarabelSession};

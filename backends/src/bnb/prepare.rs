@@ -1,6 +1,8 @@
 //! Setup shared by every node: the integer columns, the rows of `A` that hold their bounds, the
-//! root bounds rounded to integers and tightened by bound propagation, and the box of every
-//! column that the certificates of [`certificate`](crate::certificate) use.
+//! root bounds rounded to integers and tightened by bound propagation, the box of every
+//! column that the certificates of [`certificate`](crate::certificate) use, and, for a
+//! program without group records, the one-hot groups its rows state
+//! ([`structure`](super::structure)).
 //!
 //! Programs compiled by riskcone carry a bound row for each finite bound
 //! ([`ConeProgram::bound_rows`]). A row is used only if it has exactly the expected form (one
@@ -14,6 +16,7 @@
 
 use super::propagate::{pair_bounds, Propagator};
 use super::relaxation::IntegerBoundRows;
+use super::structure::detect_groups;
 use crate::error::SolverError;
 use riskcone_dsl::{Cone, ConeProgram, RowOrigin, RowTags, StatementInfo, StatementKind};
 use std::borrow::Cow;
@@ -194,6 +197,20 @@ pub(crate) fn prepare<'a>(
     for (k, r) in rows.iter().enumerate() {
         lower[k] = col_lower[r.column];
         upper[k] = col_upper[r.column];
+    }
+    // A program without group records (a plain CBF file, a hand-built program) may still
+    // state its disjunctions in its rows.
+    let detected = if p.groups.is_empty() {
+        let binary: Vec<bool> = (0..p.n)
+            .map(|j| integer[j] && col_lower[j] == 0.0 && col_upper[j] == 1.0)
+            .collect();
+        detect_groups(p, &binary, &bound_row)
+    } else {
+        Vec::new()
+    };
+    let mut program = program;
+    if !detected.is_empty() {
+        program.to_mut().groups = detected;
     }
     Ok(Some(Prepared {
         program,
