@@ -6,9 +6,13 @@
 //! programs, exported as CBF, solved by CPLEX and SCIP (one thread each, relative gap 1e-6,
 //! `benches/compare_solvers.py`) in the same run, as ratios.
 //!
+//! Each planner is measured once per formulation of its avoidance disjunctions
+//! (`--disjunction big-m,hull`: the paper's Big-M rows and the convex hull).
+//!
 //! ```text
 //! cargo run --release --example bench_planners -- [--repeat 11] [--scene FILE]
-//!     [--synthetic 0,1] [--compare] [--compare-repeat 3] [--no-mc] [--json FILE]
+//!     [--synthetic 0,1] [--disjunction big-m,hull] [--compare] [--compare-repeat 3]
+//!     [--no-mc] [--json FILE]
 //! ```
 //!
 //! Scene 1 comes from `--scene`, else `RISKCONE_SCENE1`, else `../shared/data/lcss_scene1.json`
@@ -27,7 +31,7 @@ use bench_util::{
 };
 use clap::Parser;
 use riskcone::planners::montecarlo::{self, McOptions};
-use riskcone::planners::Method;
+use riskcone::planners::{parse_disjunction, Method};
 use riskcone::scene::{synthetic, Scene};
 use serde_json::json;
 
@@ -63,6 +67,10 @@ struct Args {
     /// cores, at most 4). With more than one, compare the wall-clock table.
     #[arg(long, default_value_t = 1)]
     threads: usize,
+    /// The disjunction formulations to measure, comma-separated (`big-m`, the paper's, and
+    /// `hull`, the convex hull): each planner once per formulation.
+    #[arg(long, default_value = "big-m,hull")]
+    disjunction: String,
     /// Write every figure to this JSON file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -87,6 +95,7 @@ fn figures_json(f: &PlannerFigures) -> serde_json::Value {
     json!({
         "scene": f.scene,
         "method": f.method.paper_name(),
+        "disjunction": f.disjunction.name(),
         "binaries": f.planner.binaries,
         "rows": f.planner.rows,
         "columns": f.planner.program.n,
@@ -112,7 +121,7 @@ fn planner_rows(figs: &[PlannerFigures]) -> Vec<Vec<String>> {
     figs.iter()
         .map(|f| {
             vec![
-                f.method.paper_name().to_string(),
+                f.name(),
                 format!("{}/{}", f.planner.binaries, f.planner.rows),
                 cell(&f.events, cpu),
                 cell(&f.build, cpu),
@@ -162,6 +171,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     bench_util::set_threads(args.threads);
     let seeds = bench_util::parse_list(&args.synthetic)?;
+    let disjunctions = args
+        .disjunction
+        .split(',')
+        .map(|d| parse_disjunction(d.trim()))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut methods = vec![Method::Mta, Method::Mra, Method::Cvar, Method::Cvarr];
     if args.scenario {
         methods.push(Method::Scenario);
@@ -200,13 +214,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             scene.mode_counts()
         );
         let mut figs = Vec::new();
-        for &method in &methods {
-            figs.push(bench_util::measure_planner(
-                label,
-                scene,
-                method,
-                args.repeat,
-            )?);
+        for &disjunction in &disjunctions {
+            for &method in &methods {
+                figs.push(bench_util::measure_planner(
+                    label,
+                    scene,
+                    method,
+                    disjunction,
+                    args.repeat,
+                )?);
+            }
         }
         print!("{}", table(&PLANNER_HEADERS, &planner_rows(&figs)));
         if *is_scene1 && !args.no_mc {
@@ -282,7 +299,7 @@ fn monte_carlo(
             format!("{:.4}", report.p_collision_fitted),
         ]);
         out.push(json!({
-            "method": f.method.paper_name(),
+            "method": f.name(),
             "wall_s": w.median, "cpu_s": c.median,
             "vrate_percent": report.vrate_percent,
             "p_collision_fitted": report.p_collision_fitted,
@@ -321,7 +338,7 @@ fn compare(
         let name = format!(
             "{}_{}.cbf",
             f.scene.replace(' ', "_"),
-            f.method.paper_name().to_lowercase()
+            f.name().replace(' ', "_").to_lowercase()
         );
         let file = dir.join(name);
         std::fs::write(&file, riskcone::cbf::to_cbf_string(&f.planner.program)?)?;
@@ -347,7 +364,7 @@ fn compare(
         let mut rows = Vec::new();
         let mut flagged = Vec::new();
         for (f, o) in figs.iter().zip(&others) {
-            let name = format!("{} {}", f.scene, f.method.paper_name());
+            let name = format!("{} {}", f.scene, f.name());
             let ours = summary_of(&f.bnb, if is_cpu { cpu } else { wall }).expect("timings");
             let row = CompareRow::new(&name, ours.median, f.optimum(), o, is_cpu);
             if row.flagged() {

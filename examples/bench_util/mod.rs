@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use nalgebra::Vector2;
 use riskcone::backends::{BranchAndBound, Clarabel, SolveOptions, Solver, Status};
-use riskcone::dsl::ConeProgram;
+use riskcone::dsl::{ConeProgram, Disjunction};
 use riskcone::planners::{self, Method, PlanResult, Planner, PlannerError, PlannerOptions};
 use riskcone::plot::svg::{Canvas, Style};
 use riskcone::prelude::VecExpr;
@@ -218,6 +218,8 @@ pub struct PlannerFigures {
     pub scene: String,
     /// The planner.
     pub method: Method,
+    /// How its avoidance disjunctions are written.
+    pub disjunction: Disjunction,
     /// The compiled planner of the last repeat.
     pub planner: Planner,
     /// Per repeat: the avoidance events (face samples and their moments) alone.
@@ -236,6 +238,14 @@ pub struct PlannerFigures {
 }
 
 impl PlannerFigures {
+    /// `MTA` for the paper's Big-M program, `MTA hull` for the convex hull.
+    pub fn name(&self) -> String {
+        match self.disjunction {
+            Disjunction::BigM => self.method.paper_name().to_string(),
+            d => format!("{} {}", self.method.paper_name(), d.name()),
+        }
+    }
+
     /// The proven optimum (None unless the status is optimal).
     pub fn optimum(&self) -> Option<f64> {
         if self.plan.status == Status::Optimal {
@@ -305,9 +315,13 @@ pub fn measure_planner(
     label: &str,
     scene: &Scene,
     method: Method,
+    disjunction: Disjunction,
     repeat: usize,
 ) -> Result<PlannerFigures, PlannerError> {
-    let options = PlannerOptions::default();
+    let options = PlannerOptions {
+        disjunction,
+        ..PlannerOptions::default()
+    };
     let relaxed = SolveOptions {
         relax_integers: true,
         ..SolveOptions::default()
@@ -335,6 +349,7 @@ pub fn measure_planner(
     Ok(PlannerFigures {
         scene: label.to_string(),
         method,
+        disjunction,
         planner,
         events,
         build: builds,

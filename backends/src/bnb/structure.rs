@@ -5,8 +5,10 @@
 //! does for riskcone's own programs, so a plain export solves like the program `plan` built.
 //!
 //! A group is a row `c * sum_{j in S} x_j = c` (a zero-cone row; or the two nonnegative rows
-//! `sum <= 1` and `sum >= 1`) over at least two binaries, each binary in one group at most
-//! (the first row found wins). A binary's switched rows are the nonnegative rows and
+//! `sum <= 1` and `sum >= 1`) over at least two binaries each of which switches rows on (a
+//! disjunction; other partitions, such as assignments, are left to variable branching), each
+//! binary in one group at most (the first row found wins). A binary's switched rows are the
+//! nonnegative rows and
 //! second-order cone heads in which its coefficient in `A` is positive: with
 //! `s = b - A x >= 0`, such a row is tightest at `x_j = 1` and relaxed as `x_j` falls, which is
 //! the Big-M form `a'x + M x_j <= b + M` of riskcone's own rows (and of Theorem 1's cone heads,
@@ -68,10 +70,16 @@ pub(crate) fn detect_groups(
         if !(equal || (at_most && at_least)) || support.iter().any(|&j| taken[j]) {
             continue;
         }
+        // Only a disjunction is a group: every binary switches rows on. Branching on other
+        // set-partitioning rows (assignments) as on a group made CBLIB's sssd-strong-20-4
+        // time out (1.6 s before), while the Big-M disjunctions of clay0204m took half the time.
+        let Some(switched) = switched_rows(program, &cones, &one_hot_row, bound_row, &support)
+        else {
+            continue;
+        };
         for &j in &support {
             taken[j] = true;
         }
-        let switched = switched_rows(program, &cones, &one_hot_row, bound_row, &support);
         groups.push(OneHotGroup {
             vars: support,
             rows: switched,
@@ -100,15 +108,15 @@ fn sum_side(entries: &[(usize, f64)], b: f64, cone: RowCone, binary: &[bool]) ->
     }
 }
 
-/// For each binary of a group, the rows it switches on (see the module docs); all empty when
-/// one binary switches none, so that no face is taken as satisfied for want of rows.
+/// For each binary of a group, the rows it switches on (see the module docs); `None` when one
+/// binary switches none (the row is then not a disjunction).
 fn switched_rows(
     program: &ConeProgram,
     cones: &[RowCone],
     one_hot_row: &[bool],
     bound_row: &[bool],
     vars: &[usize],
-) -> Vec<Vec<usize>> {
+) -> Option<Vec<Vec<usize>>> {
     let a = &program.a;
     let per_var: Vec<Vec<usize>> = vars
         .iter()
@@ -124,10 +132,7 @@ fn switched_rows(
                 .collect()
         })
         .collect();
-    if per_var.iter().any(Vec::is_empty) {
-        return vec![Vec::new(); vars.len()];
-    }
-    per_var
+    (!per_var.iter().any(Vec::is_empty)).then_some(per_var)
 }
 
 #[cfg(test)]
@@ -197,19 +202,37 @@ mod tests {
         let z: Vec<Var> = (0..3)
             .map(|f| m.add_binary(&format!("z{f}")).unwrap())
             .collect();
+        let x = m.add_var("x").unwrap();
         // At most one and at least one of z0, z1: exactly one.
         m.add((2.0 * z[0] + 2.0 * z[1]).leq(2.0)).unwrap();
         m.add((z[0] + z[1]).geq(1.0)).unwrap();
         // At least one of z1, z2 only (covering): not a partition.
         m.add((z[1] + z[2]).geq(1.0)).unwrap();
-        m.minimize(z[0] + z[1] + z[2]);
+        // Every binary switches a Big-M row on.
+        for &zf in &z {
+            m.add((x + 4.0 * zf).leq(5.0)).unwrap();
+        }
+        m.minimize(z[0] + z[1] + z[2] - 1.0 * x);
         let p = m.compile().unwrap();
         let (binary, bound_row) = inputs(&p);
         let groups = detect_groups(&p, &binary, &bound_row);
         assert_eq!(groups.len(), 1);
         assert_eq!(groups[0].vars, vec![col(z[0]), col(z[1])]);
-        // Neither binary switches a row on: no face information.
-        assert_eq!(groups[0].rows, vec![Vec::<usize>::new(), Vec::new()]);
+        assert!(groups[0].rows.iter().all(|r| r.len() == 1));
+    }
+
+    #[test]
+    fn a_partition_whose_binaries_switch_no_rows_is_not_a_group() {
+        // An assignment: exactly one of z0, z1, z2, each only in the objective.
+        let mut m = Model::new();
+        let z: Vec<Var> = (0..3)
+            .map(|f| m.add_binary(&format!("z{f}")).unwrap())
+            .collect();
+        m.add((z[0] + z[1] + z[2]).eq_to(1.0)).unwrap();
+        m.minimize(z[0] + 2.0 * z[1] + 3.0 * z[2]);
+        let p = m.compile().unwrap();
+        let (binary, bound_row) = inputs(&p);
+        assert!(detect_groups(&p, &binary, &bound_row).is_empty());
     }
 
     #[test]
@@ -226,7 +249,12 @@ mod tests {
         m.add((z[1] + z[2]).eq_to(1.0)).unwrap();
         // Not a one-hot row.
         m.add((z[0] + z[2]).eq_to(2.0)).unwrap();
-        m.minimize(x + z[0]);
+        // Every binary switches a Big-M row on.
+        let y = m.add_var("y").unwrap();
+        for &zf in &z {
+            m.add((y + 4.0 * zf).leq(5.0)).unwrap();
+        }
+        m.minimize(x + z[0] - 1.0 * y);
         let p = m.compile().unwrap();
         let (binary, bound_row) = inputs(&p);
         let groups = detect_groups(&p, &binary, &bound_row);
