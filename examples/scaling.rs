@@ -10,7 +10,7 @@
 //! ```text
 //! cargo run --release --example scaling -- [--horizons 8,12,16,20] [--obstacles 2,4,6]
 //!     [--max-modes 3] [--seeds 0,1,2] [--time-limit 30] [--method mta]
-//!     [--svg docs/scaling.svg] [--anytime-svg docs/anytime.svg] [--json FILE] [--quick]
+//!     [--disjunction big-m|hull] [--svg docs/scaling.svg] [--anytime-svg docs/anytime.svg] [--json FILE] [--quick]
 //! ```
 //!
 //! `--quick`: horizons 8,12, obstacles 2,4, seeds 0,1, time limit 10 s (a few minutes).
@@ -26,9 +26,10 @@ use bench_util::{
 };
 use clap::Parser;
 use nalgebra::Vector2;
-use riskcone::backends::Progress;
 use riskcone::cli::plan::MethodArg;
-use riskcone::planners::{self, Method};
+use riskcone::backends::{Progress, Status};
+use riskcone::dsl::Disjunction;
+use riskcone::planners::{self, Method, PlannerOptions};
 use riskcone::scene::synthetic::{self, SyntheticOptions};
 use serde_json::json;
 
@@ -53,6 +54,9 @@ struct Args {
     /// The planner.
     #[arg(long, value_enum, default_value_t = MethodArg::Mta)]
     method: MethodArg,
+    /// How the avoidance disjunctions are written: `big-m` (the paper's) or `hull`.
+    #[arg(long, default_value = "big-m", value_parser = planners::parse_disjunction)]
+    disjunction: Disjunction,
     /// The plot of time against T.
     #[arg(long)]
     svg: Option<PathBuf>,
@@ -97,9 +101,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let vehicles = bench_util::parse_list(&args.obstacles)?;
     let seeds = bench_util::parse_list(&args.seeds)?;
     println!(
-        "# scaling: {} on synthetic scenes, up to {} modes per vehicle, seeds {:?}, relative gap \
-         {:.0e}, one thread, time limit {} s (wall); times are CPU of the solving thread",
+        "# scaling: {} ({}) on synthetic scenes, up to {} modes per vehicle, seeds {:?}, relative \
+         gap {:.0e}, one thread, time limit {} s (wall); times are CPU of the solving thread",
         Method::from(args.method).paper_name(),
+        args.disjunction.name(),
         args.max_modes,
         seeds,
         bench_util::REL_GAP,
@@ -118,8 +123,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         ..SyntheticOptions::default()
                     },
                 )?;
-                let planner =
-                    planners::Planner::builder(&scene, Method::from(args.method)).build()?;
+                let options = PlannerOptions {
+                    disjunction: args.disjunction,
+                    ..PlannerOptions::default()
+                };
+                let planner = planners::Planner::builder(&scene, Method::from(args.method))
+                    .options(&options)
+                    .build()?;
                 let (sol, timing) =
                     bench_util::solve_traced(&planner.program, Some(args.time_limit))?;
                 let run = Run {
@@ -165,6 +175,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         )
     );
 
+    let infeasible = runs
+        .iter()
+        .filter(|r| r.status == Status::Infeasible.as_str())
+        .count();
+    let decided = runs.iter().filter(|r| r.proven).count() + infeasible;
+    println!(
+        "\n{} of {} runs decided within the limit; {} of {} scenes feasible ({} proven \
+         infeasible).",
+        decided,
+        runs.len(),
+        runs.len() - infeasible,
+        runs.len(),
+        infeasible
+    );
+
     let stopped = stopped_runs(&runs, 12);
     if stopped.is_empty() {
         println!("\nEvery run was proven optimal within the limit.");
@@ -205,6 +230,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Some(file) = &args.json {
         let doc = json!({
             "method": Method::from(args.method).paper_name(),
+            "disjunction": args.disjunction.name(),
             "max_modes": args.max_modes,
             "time_limit_s": args.time_limit,
             "rel_gap": bench_util::REL_GAP,
