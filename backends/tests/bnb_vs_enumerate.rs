@@ -462,3 +462,40 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(config(300, 0x5eed_77c1))]
+    /// Reliability branching with two threads (each batch reads one snapshot of the
+    /// pseudo-costs) and the most-fractional rule it replaced agree with enumeration too.
+    #[test]
+    fn rules_and_threads_equal_enumeration(s in spec(6, 2)) {
+        let p = build(&s);
+        let all = Enumerate::default().solve(&p, &exact()).unwrap();
+        for (rule, threads) in [(BranchingRule::Auto, 2), (BranchingRule::GroupsMostFractional, 1)] {
+            let o = SolveOptions { threads, ..exact() };
+            let bnb = BranchAndBound::new().branching(rule).solve(&p, &o).unwrap();
+            agree(&p, &bnb, &all)?;
+        }
+    }
+}
+
+/// Pseudo-costs are updated in the order evaluations are applied and a batch reads one
+/// snapshot, so a search with two threads is the same search every time, however the threads
+/// are scheduled: the same nodes, point and bound on a program that needs many nodes.
+#[test]
+fn reliability_branching_is_deterministic_with_threads() {
+    let p = hard_knapsack();
+    let o = SolveOptions {
+        node_limit: Some(150),
+        threads: 2,
+        ..exact()
+    };
+    let first = BranchAndBound::new().solve(&p, &o).unwrap();
+    for _ in 0..2 {
+        let again = BranchAndBound::new().solve(&p, &o).unwrap();
+        assert_eq!(again.stats.nodes, first.stats.nodes);
+        assert_eq!(again.stats.iterations, first.stats.iterations);
+        assert_eq!(again.x, first.x);
+        assert_eq!(again.bound, first.bound);
+    }
+}

@@ -5,8 +5,10 @@
 //! child per free face with that face's binary fixed to 1 and the group's other free binaries
 //! to 0; a group with more than [`FACE_CHILDREN_MAX`] free faces is split SOS1-style into two
 //! halves instead (one child fixes the first half to 0, the other the second). Otherwise it
-//! branches on the most fractional integer (ties: the lowest index), `x <= floor(v)` and
-//! `x >= floor(v) + 1`.
+//! branches on a fractional integer, `x <= floor(v)` and `x >= floor(v) + 1`: with
+//! [`BranchingRule::Auto`] the one reliability branching picks (node evaluation, from the
+//! pseudo-costs of [`pseudocost`](super::pseudocost) and strong branching), with the other
+//! rules the most fractional (ties: the lowest index).
 //!
 //! The Big-M rows each binary switches ([`OneHotGroup::rows`](riskcone_dsl::OneHotGroup):
 //! nonnegative rows, or second-order cones with the binary in the head, as the risk rows of
@@ -41,11 +43,17 @@ pub const FACE_CHILDREN_MAX: usize = 4;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum BranchingRule {
     /// Branch on one-hot groups when the program has verified ones (earliest step first),
-    /// otherwise on the most fractional integer.
+    /// otherwise on an integer chosen by reliability branching: the best product-rule score
+    /// of its pseudo-costs (the average bound gain per unit of fractionality each way), where
+    /// integers with too few observations are scored by strong branching (their two
+    /// children's relaxations solved) first.
     #[default]
     Auto,
     /// Always branch on the most fractional integer, ignoring groups.
     MostFractional,
+    /// Groups as [`Auto`](Self::Auto), then the most fractional integer instead of
+    /// pseudo-costs (the rule before reliability branching, kept for comparison).
+    GroupsMostFractional,
 }
 
 /// Distance of `v` to the nearest integer.
@@ -110,6 +118,19 @@ pub(crate) struct Branching {
     pub groups: Vec<FaceGroup>,
     /// Integer `k` belongs to a verified group.
     in_group: Vec<bool>,
+    /// The rule.
+    pub rule: BranchingRule,
+}
+
+/// What a node with a fractional point branches on.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum Target {
+    /// The group of this index.
+    Group(usize),
+    /// One of these fractional integers (in index order).
+    Variable(Vec<usize>),
+    /// Nothing is fractional.
+    None,
 }
 
 /// The cone a row belongs to.
@@ -236,7 +257,11 @@ impl Branching {
     pub fn new(program: &ConeProgram, prep: &Prepared<'_>, rule: BranchingRule) -> Self {
         let mut groups = Vec::new();
         let mut in_group = vec![false; prep.rows.len()];
-        if rule == BranchingRule::Auto && !program.groups.is_empty() {
+        let with_groups = matches!(
+            rule,
+            BranchingRule::Auto | BranchingRule::GroupsMostFractional
+        );
+        if with_groups && !program.groups.is_empty() {
             let rows = program.a.rows();
             let cones = row_cones(program);
             for g in &program.groups {
@@ -253,7 +278,16 @@ impl Branching {
             }
             groups.sort_by_key(|g| g.step);
         }
-        Branching { groups, in_group }
+        Branching {
+            groups,
+            in_group,
+            rule,
+        }
+    }
+
+    /// True when variable branching uses pseudo-costs and strong branching.
+    pub fn reliability(&self) -> bool {
+        self.rule == BranchingRule::Auto
     }
 
     /// True when group `g` has two free faces and a fractional binary.
@@ -342,22 +376,67 @@ impl Branching {
         repairs: &[Option<u32>],
         order: &[f64],
     ) -> Vec<Node> {
-        let weight = |k: usize| order[k];
-        if let Some(gi) = self.pick_group(xint, lower, upper, int_tol, |gi| repairs[gi].is_none()) {
-            return self.group_children(node, bound, &self.groups[gi], weight, lower, upper);
+        match self.target(xint, lower, upper, int_tol, repairs) {
+            Target::Group(gi) => self.group_branch(node, bound, gi, order, lower, upper),
+            Target::Variable(ks) => {
+                let k = ks
+                    .iter()
+                    .copied()
+                    .fold(None, |b: Option<usize>, k| match b {
+                        Some(b) if fractionality(xint[k]) <= fractionality(xint[b]) => Some(b),
+                        _ => Some(k),
+                    })
+                    .unwrap_or(ks[0]);
+                variable_children(node, bound, k, xint[k], lower, upper)
+            }
+            Target::None => Vec::new(),
         }
-        let outside = most_fractional(xint, lower, upper, |k| !self.in_group[k])
-            .filter(|&(_, f)| f > int_tol);
-        if let Some((k, _)) = outside {
-            return variable_children(node, bound, k, xint[k], lower, upper);
+    }
+
+    /// What a node with point `xint` branches on, given the repairs of
+    /// [`classify`](Self::classify): a fractional group without a repair, else the fractional
+    /// integers outside groups, else a repairable group, else any fractional integer.
+    pub fn target(
+        &self,
+        xint: &[f64],
+        lower: &[f64],
+        upper: &[f64],
+        int_tol: f64,
+        repairs: &[Option<u32>],
+    ) -> Target {
+        if let Some(gi) = self.pick_group(xint, lower, upper, int_tol, |gi| repairs[gi].is_none()) {
+            return Target::Group(gi);
+        }
+        let fractional = |k: usize| lower[k] < upper[k] && fractionality(xint[k]) > int_tol;
+        let outside: Vec<usize> = (0..xint.len())
+            .filter(|&k| !self.in_group[k] && fractional(k))
+            .collect();
+        if !outside.is_empty() {
+            return Target::Variable(outside);
         }
         if let Some(gi) = self.pick_group(xint, lower, upper, int_tol, |gi| repairs[gi].is_some()) {
-            return self.group_children(node, bound, &self.groups[gi], weight, lower, upper);
+            return Target::Group(gi);
         }
-        match most_fractional(xint, lower, upper, |_| true).filter(|&(_, f)| f > int_tol) {
-            Some((k, _)) => variable_children(node, bound, k, xint[k], lower, upper),
-            None => Vec::new(),
+        let all: Vec<usize> = (0..xint.len()).filter(|&k| fractional(k)).collect();
+        if all.is_empty() {
+            Target::None
+        } else {
+            Target::Variable(all)
         }
+    }
+
+    /// The children over group `gi`'s free faces, in increasing `order` (see
+    /// [`classify`](Self::classify)).
+    pub fn group_branch(
+        &self,
+        node: &Node,
+        bound: f64,
+        gi: usize,
+        order: &[f64],
+        lower: &[f64],
+        upper: &[f64],
+    ) -> Vec<Node> {
+        self.group_children(node, bound, &self.groups[gi], |k| order[k], lower, upper)
     }
 
     /// The fractional group of the earliest step among those `eligible` (ties: the most
@@ -554,7 +633,7 @@ fn most_fractional(
 /// `x_k <= s` and `x_k >= s + 1` with `s = floor(v)` kept inside `[lower, upper - 1]`; the
 /// nearer side of `v` is preferred. Each child's domain is strictly smaller (an infinite side
 /// stays infinite); none when `s` is beyond `2^52`, where `s + 1` may round back to `s`.
-fn variable_children(
+pub(crate) fn variable_children(
     node: &Node,
     bound: f64,
     k: usize,

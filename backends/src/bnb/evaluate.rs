@@ -21,10 +21,11 @@
 //! evaluation depends only on the node, never on the incumbent, so a batch of nodes can be
 //! evaluated in parallel and the results applied in a fixed order.
 
-use super::branching::{fractionality, Branching};
+use super::branching::{fractionality, variable_children, Branching, Target};
 use super::gap;
-use super::node::Node;
+use super::node::{Node, Origin};
 use super::prepare::Prepared;
+use super::pseudocost::{product_score, Observation, PseudoCosts, Side};
 use super::relaxation::{NodeRelaxation, RelaxStatus, RelaxationSession};
 use crate::certificate::{
     certifies_infeasible, dual_bound, point_violation, repair_ray, VariableBox, FEASIBILITY_TOL,
@@ -43,6 +44,8 @@ pub(crate) struct Context<'a> {
     pub prep: &'a Prepared<'a>,
     /// The branching rule.
     pub branching: &'a Branching,
+    /// The pseudo-costs as they were when the batch being evaluated was taken.
+    pub pseudocosts: &'a PseudoCosts,
     /// The solve's options.
     pub options: &'a SolveOptions,
 }
@@ -106,6 +109,37 @@ pub(crate) struct Evaluation {
     pub outcome: Outcome,
     /// An integer-feasible point found at the node, if any (checked).
     pub candidate: Option<Candidate>,
+    /// Pseudo-cost observations made by strong branching at the node.
+    pub observations: Vec<Observation>,
+}
+
+impl Evaluation {
+    fn new(outcome: Outcome, candidate: Option<Candidate>) -> Self {
+        Evaluation {
+            outcome,
+            candidate,
+            observations: Vec::new(),
+        }
+    }
+}
+
+/// Strong branching tries at most this many candidates at a node (SCIP's `maxsbcands`-like
+/// cap; every candidate costs two relaxation solves, Clarabel has no warm start).
+const STRONG_CANDIDATES: usize = 8;
+
+/// Strong branching stops after this many candidates in a row that did not beat the best
+/// score (SCIP's `lookahead` is 9, with cheaper warm-started solves).
+const STRONG_LOOKAHEAD: usize = 4;
+
+/// What a strong-branching child's relaxation gave.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Probe {
+    /// Certified infeasible: the other child is the whole node.
+    Infeasible,
+    /// A proven bound of the child (`-inf`: none).
+    Bound(f64),
+    /// The deadline passed.
+    TimeLimit,
 }
 
 /// A relaxation result after its checks.
@@ -172,6 +206,8 @@ pub(crate) struct Worker<S> {
     pub fixed: Vec<f64>,
     /// Scratch for a repaired point.
     point: Vec<f64>,
+    /// The node's relaxed point, kept while strong branching solves its children.
+    node_x: Vec<f64>,
     /// Interior-point iterations spent by this worker.
     pub iterations: u64,
     /// Some solve of this worker stopped at reduced accuracy.
@@ -203,6 +239,7 @@ impl<S: RelaxationSession> Worker<S> {
             repairs: vec![None; groups],
             fixed: vec![0.0; count],
             point: vec![0.0; n],
+            node_x: vec![0.0; n],
             iterations: 0,
             reduced_accuracy: false,
             failures: 0,
@@ -411,10 +448,7 @@ impl<S: RelaxationSession> Worker<S> {
 
         let evaluation = match self.propagate(node, ctx) {
             Ok(()) => self.evaluate_applied(node, ctx, round),
-            Err(()) => Evaluation {
-                outcome: Outcome::Infeasible,
-                candidate: None,
-            },
+            Err(()) => Evaluation::new(Outcome::Infeasible, None),
         };
         self.restore(node, ctx);
         evaluation
@@ -489,10 +523,7 @@ impl<S: RelaxationSession> Worker<S> {
             },
             Relaxed::Point { bound, .. } => return self.after_solve(node, ctx, bound, round),
         };
-        Evaluation {
-            outcome,
-            candidate: None,
-        }
+        Evaluation::new(outcome, None)
     }
 
     /// The repaired point (integers at `self.fixed`, continuous part as relaxed) as a
@@ -568,23 +599,25 @@ impl<S: RelaxationSession> Worker<S> {
                 None
             };
             let settled = candidate.as_ref().is_some_and(|c| settles(c, bound, ctx));
+            let mut observations = Vec::new();
             let children = if settled {
                 Vec::new()
             } else {
-                ctx.branching.branch(
-                    node,
-                    bound,
-                    &self.xint,
-                    &self.lower,
-                    &self.upper,
-                    tol,
-                    &self.repairs,
-                    &self.order,
-                )
+                match self.choose_children(node, ctx, bound, &mut observations) {
+                    Some(children) => children,
+                    None => {
+                        return Evaluation {
+                            outcome: Outcome::Infeasible,
+                            candidate,
+                            observations,
+                        }
+                    }
+                }
             };
             return Evaluation {
                 outcome: no_children(children, settled),
                 candidate,
+                observations,
             };
         }
         let all_fixed = !(0..self.xint.len()).any(free);
@@ -606,13 +639,13 @@ impl<S: RelaxationSession> Worker<S> {
         let settled = candidate.as_ref().is_some_and(|c| settles(c, bound, ctx));
         if all_fixed {
             // Nothing left to split: closed with its bound (a proven one, or the parent's).
-            return Evaluation {
-                outcome: Outcome::Solved {
+            return Evaluation::new(
+                Outcome::Solved {
                     bound,
                     children: Vec::new(),
                 },
                 candidate,
-            };
+            );
         }
         let children = if settled {
             Vec::new()
@@ -620,9 +653,202 @@ impl<S: RelaxationSession> Worker<S> {
             ctx.branching
                 .branch_near_integral(node, bound, &self.xint, &self.lower, &self.upper)
         };
-        Evaluation {
-            outcome: no_children(children, settled),
-            candidate,
+        Evaluation::new(no_children(children, settled), candidate)
+    }
+
+    /// The children of a node with a fractional point (relaxation bound `bound`), from the
+    /// branching rule; `None` when strong branching proved both children of an integer
+    /// infeasible (certified), so the node holds no point.
+    fn choose_children(
+        &mut self,
+        node: &Node,
+        ctx: &Context<'_>,
+        bound: f64,
+        observations: &mut Vec<Observation>,
+    ) -> Option<Vec<Node>> {
+        let br = ctx.branching;
+        let tol = ctx.options.int_tol;
+        let target = br.target(&self.xint, &self.lower, &self.upper, tol, &self.repairs);
+        match target {
+            Target::Group(gi) => {
+                Some(br.group_branch(node, bound, gi, &self.order, &self.lower, &self.upper))
+            }
+            Target::Variable(_) if !br.reliability() => Some(br.branch(
+                node,
+                bound,
+                &self.xint,
+                &self.lower,
+                &self.upper,
+                tol,
+                &self.repairs,
+                &self.order,
+            )),
+            Target::Variable(ks) => self.reliability_branch(node, ctx, bound, ks, observations),
+            Target::None => Some(Vec::new()),
+        }
+    }
+
+    /// Reliability branching among the fractional integers `ks`: their pseudo-cost scores
+    /// (product rule), with the integers whose pseudo-costs are not yet reliable scored by
+    /// strong branching instead (best pseudo-score first, at most [`STRONG_CANDIDATES`],
+    /// stopping after [`STRONG_LOOKAHEAD`] without improvement). A strong-branching child
+    /// proven infeasible makes the other child the node's only one; both: `None`.
+    /// Children whose relaxation strong branching solved carry its bound.
+    fn reliability_branch(
+        &mut self,
+        node: &Node,
+        ctx: &Context<'_>,
+        bound: f64,
+        ks: Vec<usize>,
+        observations: &mut Vec<Observation>,
+    ) -> Option<Vec<Node>> {
+        let pc = ctx.pseudocosts;
+        let mut scored: Vec<(usize, f64)> =
+            ks.iter().map(|&k| (k, pc.score(k, self.xint[k]))).collect();
+        // Best score first; ties: more fractional, then lower index.
+        scored.sort_by(|a, b| {
+            b.1.total_cmp(&a.1)
+                .then(fractionality(self.xint[b.0]).total_cmp(&fractionality(self.xint[a.0])))
+                .then(a.0.cmp(&b.0))
+        });
+        // The best reliable candidate by pseudo-costs is what strong branching must beat;
+        // without one, the best pseudo-score (averages stand in for missing observations).
+        let mut best = scored
+            .iter()
+            .find(|&&(k, _)| pc.reliable(k))
+            .map(|&(k, s)| (k, s, None));
+        let mut stale = 0;
+        let mut tried = 0;
+        if bound.is_finite() {
+            self.node_x.copy_from_slice(&self.relaxed_x);
+            for &(k, _) in scored.iter().filter(|&&(k, _)| !pc.reliable(k)) {
+                if tried == STRONG_CANDIDATES || stale == STRONG_LOOKAHEAD {
+                    break;
+                }
+                tried += 1;
+                let v = self.xint[k];
+                let s = v.floor().clamp(self.lower[k], self.upper[k] - 1.0);
+                let (lo, up) = (self.lower[k], self.upper[k]);
+                let down = self.probe(ctx, k, lo, s);
+                if down == Probe::TimeLimit {
+                    break;
+                }
+                let upside = self.probe(ctx, k, s + 1.0, up);
+                if upside == Probe::TimeLimit {
+                    break;
+                }
+                let single = |side: Probe, change_lo: f64, change_up: f64| {
+                    let mut child = node.child(
+                        [super::node::BoundChange {
+                            k: k as u32,
+                            lower: change_lo,
+                            upper: change_up,
+                        }],
+                        bound,
+                    );
+                    if let Probe::Bound(b) = side {
+                        child.bound = child.bound.max(b);
+                    }
+                    child
+                };
+                match (down, upside) {
+                    (Probe::Infeasible, Probe::Infeasible) => {
+                        self.relaxed_x.copy_from_slice(&self.node_x);
+                        return None;
+                    }
+                    (Probe::Infeasible, other) => {
+                        self.relaxed_x.copy_from_slice(&self.node_x);
+                        return Some(vec![single(other, s + 1.0, up)]);
+                    }
+                    (other, Probe::Infeasible) => {
+                        self.relaxed_x.copy_from_slice(&self.node_x);
+                        return Some(vec![single(other, lo, s)]);
+                    }
+                    (Probe::Bound(d), Probe::Bound(u)) => {
+                        let mut gain = |b: f64, side: Side, distance: f64| {
+                            if b.is_finite() {
+                                observations.push(Observation {
+                                    k: k as u32,
+                                    side,
+                                    distance,
+                                    gain: b - bound,
+                                });
+                                b - bound
+                            } else {
+                                distance * pc.cost(k, side)
+                            }
+                        };
+                        let gd = gain(d, Side::Down, v - s);
+                        let gu = gain(u, Side::Up, s + 1.0 - v);
+                        let score = product_score(gd, gu);
+                        if best.map_or(true, |(_, bs, _)| score > bs) {
+                            best = Some((k, score, Some((d, u))));
+                            stale = 0;
+                        } else {
+                            stale += 1;
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            self.relaxed_x.copy_from_slice(&self.node_x);
+        }
+        let (k, _, probed) = best.unwrap_or((scored[0].0, scored[0].1, None));
+        let v = self.xint[k];
+        let mut children = variable_children(node, bound, k, v, &self.lower, &self.upper);
+        let s = v.floor().clamp(self.lower[k], self.upper[k] - 1.0);
+        for child in &mut children {
+            let Some(c) = child.changes.iter().find(|c| c.k as usize == k) else {
+                continue;
+            };
+            let (side, distance) = if c.upper <= s {
+                (Side::Down, v - s)
+            } else {
+                (Side::Up, s + 1.0 - v)
+            };
+            match probed {
+                // Observed already: the child's bound is the probe's.
+                Some((d, u)) => {
+                    let b = if side == Side::Down { d } else { u };
+                    child.bound = child.bound.max(b);
+                }
+                None => {
+                    child.origin = Some(Origin {
+                        k: k as u32,
+                        side,
+                        distance,
+                        parent_bound: bound,
+                    })
+                }
+            }
+        }
+        Some(children)
+    }
+
+    /// Solve the relaxation of the node with integer `k` in `[lo, up]` (strong branching).
+    fn probe(&mut self, ctx: &Context<'_>, k: usize, lo: f64, up: f64) -> Probe {
+        let j = ctx.prep.rows[k].column;
+        let saved = (
+            self.lower[k],
+            self.upper[k],
+            self.col_lower[j],
+            self.col_upper[j],
+        );
+        self.lower[k] = lo;
+        self.upper[k] = up;
+        // The box the certificates are checked on is the child's.
+        self.col_lower[j] = saved.2.max(lo);
+        self.col_upper[j] = saved.3.min(up);
+        let r = self.relax(ctx, false, &mut |_| true);
+        self.lower[k] = saved.0;
+        self.upper[k] = saved.1;
+        self.col_lower[j] = saved.2;
+        self.col_upper[j] = saved.3;
+        match r {
+            Relaxed::Infeasible => Probe::Infeasible,
+            Relaxed::Point { bound, .. } => Probe::Bound(bound),
+            Relaxed::TimeLimit => Probe::TimeLimit,
+            Relaxed::Ray(_) | Relaxed::Failed => Probe::Bound(f64::NEG_INFINITY),
         }
     }
 }

@@ -25,10 +25,18 @@
 //!   session per thread is set up once per solve and a node only rewrites the entries of `b` at
 //!   the rows whose bounds differ from the previous node's (Clarabel: `update_b`, presolve off,
 //!   symbolic factorisation kept). A node stores only its bound changes from the root.
-//! - **Selection.** Depth first until the first incumbent, then best bound, deeper and newer
-//!   nodes first among equal bounds (so the search dives from the best node).
+//! - **Selection.** Depth first until the first incumbent, then best bound with plunging:
+//!   after a node is branched the search goes on with its preferred child (else a sibling)
+//!   while that node's bound is within 2% of the gap between the best open bound and the
+//!   incumbent, for at most 20 nodes; then the open node of smallest bound (deeper and newer
+//!   first among equal bounds).
 //! - **Branching** ([`BranchingRule`]): on one-hot groups when the program has verified ones
-//!   (one child per face, earliest time step first), otherwise on the most fractional integer.
+//!   (one child per face, earliest time step first), otherwise reliability branching on the
+//!   integers: pseudo-costs (the average bound gain per unit of fractionality down and up,
+//!   learnt from every child's relaxation), scored by the product rule; integers with fewer
+//!   than two observations per side are scored by strong branching (both children's
+//!   relaxations solved, at most 8 candidates) instead, and a strong-branching child whose
+//!   infeasibility is certified removes that side from the node.
 //!   Groups whose point already satisfies one face's Big-M rows (*repairable*) come last; a
 //!   node whose fractional groups are all repairable tries the repaired point at once, which
 //!   settles it when it is as good as the node's bound (obstacles that do not matter at a node
@@ -99,6 +107,7 @@ mod log;
 mod node;
 mod prepare;
 pub(crate) mod propagate;
+mod pseudocost;
 mod relaxation;
 mod search;
 
@@ -302,18 +311,27 @@ mod tests {
         assert_eq!(sol.stats.nodes, 0);
         // ||(k - 0.5, 0.4)|| <= 0.5 puts k in [0.2, 0.8]: propagation reads only the cone's
         // linear consequences (|k - 0.5| <= 0.5), so the tree proves it, k <= 0 and k >= 1
-        // both infeasible, after the relaxation k = 0.5.
+        // both infeasible, after the relaxation k = 0.5: as two more nodes with the most
+        // fractional rule, and within the root node by strong branching (k has no
+        // pseudo-costs yet), whose two child relaxations are certified infeasible.
         let mut m = Model::new();
         let k = m.add_integer("k", 0.0, 3.0).unwrap();
         let x = m.add_bounded("x", -1.0, 1.0).unwrap();
         m.add(riskcone_dsl::norm2(vec![k - 0.5, riskcone_dsl::AffExpr::from(0.4)]).leq(0.5))
             .unwrap();
         m.minimize(x + k);
+        let p = m.compile().unwrap();
         let sol = BranchAndBound::new()
-            .solve(&m.compile().unwrap(), &SolveOptions::default())
+            .branching(BranchingRule::MostFractional)
+            .solve(&p, &SolveOptions::default())
             .unwrap();
         assert_eq!(sol.status, Status::Infeasible);
         assert!(sol.stats.nodes >= 3);
+        let sol = BranchAndBound::new()
+            .solve(&p, &SolveOptions::default())
+            .unwrap();
+        assert_eq!(sol.status, Status::Infeasible);
+        assert_eq!(sol.stats.nodes, 1);
     }
 
     #[test]

@@ -8,6 +8,7 @@ use super::heuristic::initial_incumbent;
 use super::log::{LogRow, NodeLog};
 use super::node::{Node, OpenNodes};
 use super::prepare::{prepare, Prepared};
+use super::pseudocost::{Observation, PseudoCosts};
 use super::relaxation::{Relaxation, RelaxationProblem};
 use crate::clarabel_backend::{check_program, without_variables};
 use crate::error::SolverError;
@@ -48,12 +49,15 @@ struct Tree {
     last_depth: u32,
     /// The program's objective constant (for the relaxations' accuracy).
     constant: f64,
+    /// Pseudo-costs, updated in the order evaluations are applied.
+    pseudocosts: PseudoCosts,
 }
 
 impl Tree {
-    fn new(constant: f64) -> Self {
+    fn new(constant: f64, integers: usize) -> Self {
         Tree {
             constant,
+            pseudocosts: PseudoCosts::new(integers),
             open: OpenNodes::new(Node::root()),
             incumbent: None,
             fathomed: f64::INFINITY,
@@ -91,7 +95,8 @@ impl Tree {
 
     fn push_children(&mut self, children: Vec<Node>, bound: f64) {
         for mut child in children {
-            child.bound = bound;
+            // A child may carry a better bound of its own (strong branching solved it).
+            child.bound = child.bound.max(bound);
             child.id = self.next_id;
             self.next_id += 1;
             self.open.push(child);
@@ -117,6 +122,19 @@ impl Tree {
     ) -> (bool, Option<Stop>) {
         let improved = self.offer(ev.candidate);
         self.last_depth = node.depth;
+        for o in &ev.observations {
+            self.pseudocosts.record(o);
+        }
+        if let (Some(o), Outcome::Solved { bound, .. }) = (&node.origin, &ev.outcome) {
+            if o.parent_bound.is_finite() && bound.is_finite() {
+                self.pseudocosts.record(&Observation {
+                    k: o.k,
+                    side: o.side,
+                    distance: o.distance,
+                    gain: bound - o.parent_bound,
+                });
+            }
+        }
         if !matches!(ev.outcome, Outcome::TimedOut) {
             self.nodes += 1;
         }
@@ -124,7 +142,7 @@ impl Tree {
             Outcome::Infeasible => None,
             Outcome::Unbounded(ray) => Some(Stop::Unbounded(ray)),
             Outcome::TimedOut => {
-                self.open.push(node);
+                self.open.push_leaf(node);
                 Some(Stop::TimeLimit)
             }
             Outcome::Failed { children } => {
@@ -297,11 +315,13 @@ fn run<S: Relaxation>(
     } else {
         None
     };
+    let no_pseudocosts = PseudoCosts::new(prep.rows.len());
     let ctx = Context {
         original,
         program,
         prep: &prep,
         branching: &branching,
+        pseudocosts: &no_pseudocosts,
         options,
     };
     let mut log = NodeLog::new(options.verbose, start);
@@ -312,7 +332,7 @@ fn run<S: Relaxation>(
         threads,
     );
 
-    let mut tree = Tree::new(program.objective_constant);
+    let mut tree = Tree::new(program.objective_constant, prep.rows.len());
     let mut trace = Vec::new();
     let mut last_trace = start;
     if let Some(x0) = &options.initial_solution {
@@ -328,11 +348,11 @@ fn run<S: Relaxation>(
     let mut batch: Vec<Node> = Vec::with_capacity(threads);
     let stop = loop {
         // Best-bound order: the top is the smallest bound, so pruning it may empty the tree.
-        while let Some(b) = tree.open.peek_bound() {
-            if !tree.open.is_best_bound() || !tree.can_prune(b, options) {
+        while let Some(b) = tree.open.peek_leaf_bound() {
+            if !tree.can_prune(b, options) {
                 break;
             }
-            tree.open.pop();
+            tree.open.pop_leaf();
             tree.close(b);
         }
         if tree.open.is_empty() {
@@ -352,7 +372,10 @@ fn run<S: Relaxation>(
         }
         let want = (threads as u64).min(budget) as usize;
         while batch.len() < want {
-            let Some(node) = tree.open.pop() else { break };
+            let incumbent = tree.incumbent.as_ref().map(|c| c.value);
+            let Some(node) = tree.open.pop(incumbent) else {
+                break;
+            };
             if tree.can_prune(node.bound, options) {
                 tree.close(node.bound);
             } else {
@@ -365,7 +388,12 @@ fn run<S: Relaxation>(
         while workers.len() < batch.len() {
             workers.push(new_worker()?);
         }
-        let evaluations = evaluate_batch(&mut workers, &batch, &ctx, pool.as_ref());
+        // Every node of the batch reads the pseudo-costs as they are now.
+        let batch_ctx = Context {
+            pseudocosts: &tree.pseudocosts,
+            ..ctx
+        };
+        let evaluations = evaluate_batch(&mut workers, &batch, &batch_ctx, pool.as_ref());
         let mut improved = false;
         let mut stop = None;
         for (node, ev) in batch.drain(..).zip(evaluations) {
