@@ -471,6 +471,9 @@ proptest! {
     fn rules_and_threads_equal_enumeration(s in spec(6, 2)) {
         let p = build(&s);
         let all = Enumerate::default().solve(&p, &exact()).unwrap();
+        // A reference short of full accuracy judges nothing (seen on a program whose optimum
+        // is 0 within 1e-7, where Clarabel stops at reduced accuracy).
+        prop_assume!(all.status != Status::AlmostOptimal);
         for (rule, threads) in [(BranchingRule::Auto, 2), (BranchingRule::GroupsMostFractional, 1)] {
             let o = SolveOptions { threads, ..exact() };
             let bnb = BranchAndBound::new().branching(rule).solve(&p, &o).unwrap();
