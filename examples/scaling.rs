@@ -26,8 +26,8 @@ use bench_util::{
 };
 use clap::Parser;
 use nalgebra::Vector2;
-use riskcone::cli::plan::MethodArg;
 use riskcone::backends::{Progress, Status};
+use riskcone::cli::plan::MethodArg;
 use riskcone::dsl::Disjunction;
 use riskcone::planners::{self, Method, PlannerOptions};
 use riskcone::scene::synthetic::{self, SyntheticOptions};
