@@ -1,7 +1,9 @@
 //! The cost of building a planner (issue #14, "a lean compile"), per planner: the avoidance
 //! events (face moments from the sampled poses, `planners::obstacles::events`), the whole
-//! `planners::build`, and the compile of its model alone with LP-derived and with
-//! interval-propagated Big-M bounds. Medians (min-max) over `--repeat` runs, milliseconds, wall
+//! `planners::build`, and the compile of its model alone with Big-M bounds from three sources:
+//! LPs solved by Clarabel (`LpBounds`), the same LPs by the compiler's dense simplex with dual
+//! certificates (`SimplexBounds`, what a build without a cache uses), and interval
+//! propagation. Medians (min-max) over `--repeat` runs, milliseconds, wall
 //! clock and CPU (the process's for the events and the build, which may run on several
 //! threads; the calling thread's for a compile).
 //!
@@ -9,8 +11,9 @@
 //! cargo run --release --example bench_compile -- [--repeat 9] [--scene FILE] [--synthetic 0,1]
 //! ```
 //!
-//! Only APIs that predate the compiler's reduction chain are used, so the same file measures
-//! an older checkout for a before/after comparison.
+//! Only APIs that predate the compiler's reduction chain are used, except `SimplexBounds`
+//! (issue #14): without its column the same file measures an older checkout for a
+//! before/after comparison.
 
 #[path = "bench_util/mod.rs"]
 mod bench_util;
@@ -21,6 +24,7 @@ use bench_util::{ms_range, summary_of, table, timed, timed_process, Timing};
 use clap::Parser;
 use riskcone::backends::LpBounds;
 use riskcone::dsl::compile::reachability::IntervalBounds;
+use riskcone::dsl::compile::simplex::SimplexBounds;
 use riskcone::planners::{self, Method, PlannerOptions};
 use riskcone::prelude::VecExpr;
 use riskcone::scene::{synthetic, Scene};
@@ -80,6 +84,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut rows = Vec::new();
         for method in [Method::Mta, Method::Mra, Method::Cvar, Method::Cvarr] {
             let (mut ev, mut build, mut lp, mut iv) = (vec![], vec![], vec![], vec![]);
+            let mut sx = vec![];
             for _ in 0..args.repeat.max(1) {
                 let mut model = riskcone::prelude::Model::new();
                 let traj = planners::ego::add_ego(&mut model, scene)?;
@@ -100,6 +105,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let (c, t) = timed(|| planner.model.compile_with(&LpBounds));
                 c?;
                 lp.push(t);
+                let (c, t) = timed(|| planner.model.compile_with(&SimplexBounds));
+                c?;
+                sx.push(t);
                 let (c, t) = timed(|| planner.model.compile_with(&IntervalBounds));
                 c?;
                 iv.push(t);
@@ -114,6 +122,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 cell(&build, wall),
                 cell(&build, cpu),
                 cell(&lp, cpu),
+                cell(&sx, cpu),
                 cell(&iv, cpu),
             ]);
         }
@@ -127,6 +136,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     "build+compile wall",
                     "build+compile CPU",
                     "compile, LP Big-M",
+                    "compile, simplex Big-M",
                     "compile, interval Big-M",
                 ],
                 &rows

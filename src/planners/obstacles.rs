@@ -2,23 +2,25 @@
 //! uncertain polytope of its four faces, one [`PolytopeMode`] per predicted mode.
 //!
 //! - Chance and CVaR planners: per mode, the samples of `delta_i = (-a_i, -b_i + safe_radius)`
-//!   of each face ([`delta_samples`] in the chosen convention and frame), their moments
-//!   estimated ([`EstimatedMode`]); the unimodal variant pools the modes' samples first.
+//!   of each face in the chosen convention and frame, their moments estimated in one pass as
+//!   the poses are read ([`MomentAccumulator`]); the unimodal variant pools the modes' samples first.
 //! - Scenario: per mode the box of Ahn et al. ([`ScenarioBox`]) holding every sampled true
 //!   footprint, as deterministic faces (a Gaussian with zero covariance).
 
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use riskcone_dsl::risk::{AvoidEvent, FaceDelta, PolytopeMode, UncertainPolytope};
-use riskcone_dsl::uncertainty::{EstimatedMode, Gaussian};
+use riskcone_dsl::uncertainty::{Gaussian, MomentAccumulator};
 use riskcone_dsl::VecExpr;
-use riskcone_planning::{delta_samples, Frame, Pose, ScenarioBox};
+use riskcone_planning::{
+    check_delta_inputs, for_each_delta, opposite_offsets, pose_deltas, Frame, Pose, ScenarioBox,
+};
 use std::collections::HashMap;
 use std::hash::{Hash, Hasher};
 use std::sync::{Mutex, MutexGuard};
 
 use super::{Method, PlannerError, PlannerOptions};
-use crate::scene::Scene;
+use crate::scene::{Scene, SceneError};
 
 /// The sampled poses of obstacle `j` at step `t`, one entry per mode with its weight; a single
 /// entry of weight 1 holding every sample when `unimodal`.
@@ -40,27 +42,157 @@ pub fn mode_poses(
     Ok(modes)
 }
 
-/// The four faces of one mode of a chance or CVaR planner: moments of the `delta` samples.
+/// The four faces of one mode of a chance or CVaR planner: moments of the `delta` samples,
+/// estimated in one pass as the poses are read ([`for_each_delta`], [`MomentAccumulator`]),
+/// nothing stored per sample.
 fn estimated_faces(
     scene: &Scene,
-    poses: &[Pose],
+    poses: impl IntoIterator<Item = Pose>,
     options: &PlannerOptions,
     frame: &Frame,
 ) -> Result<Vec<FaceDelta>, PlannerError> {
-    let deltas = delta_samples(
-        &scene.other_vehicle_rectangle(),
+    let mut acc = FaceSums::default();
+    let rect = scene.other_vehicle_rectangle();
+    for_each_delta(
+        &rect,
         poses,
         options.faces,
         scene.ego.safe_radius,
         frame,
+        |d| acc.push(&d),
     )?;
-    deltas
-        .iter()
-        .map(|face| {
-            let arrays: Vec<[f64; 3]> = face.iter().map(|d| [d.x, d.y, d.z]).collect();
-            Ok(FaceDelta::Estimated(EstimatedMode::from_arrays(&arrays)?))
+    acc.faces(scene, options)
+}
+
+/// The running sums of faces 1 and 2 of one (obstacle, mode, step). Faces 3 and 4 are their
+/// reflections ([`opposite_offsets`]): the same covariance, bit for bit, so it is estimated
+/// (and later factored) once per pair of opposite faces.
+#[derive(Clone, Debug, Default)]
+struct FaceSums([MomentAccumulator<3>; 2]);
+
+impl FaceSums {
+    #[inline]
+    fn push(&mut self, d: &[nalgebra::Vector3<f64>; 2]) {
+        for (a, d) in self.0.iter_mut().zip(d) {
+            a.push(&[d.x, d.y, d.z]);
+        }
+    }
+
+    /// The four faces' moments. Errors: no samples, too few, non-finite moments.
+    fn faces(
+        &self,
+        scene: &Scene,
+        options: &PlannerOptions,
+    ) -> Result<Vec<FaceDelta>, PlannerError> {
+        if self.0[0].count() == 0 {
+            return Err(riskcone_planning::PlanningError::NoSamples.into());
+        }
+        let near = [self.0[0].estimate()?, self.0[1].estimate()?];
+        let offsets = opposite_offsets(
+            &scene.other_vehicle_rectangle(),
+            options.faces,
+            scene.ego.safe_radius,
+        );
+        let far = [
+            near[0].opposite(offsets[0].as_slice())?,
+            near[1].opposite(offsets[1].as_slice())?,
+        ];
+        Ok(near
+            .into_iter()
+            .chain(far)
+            .map(FaceDelta::Estimated)
+            .collect())
+    }
+}
+
+/// The polytope modes of every (obstacle, step) of a chance or CVaR planner, `[j T + t - 1]`,
+/// read straight from the scene's arrays: one walk per mode (per obstacle when `unimodal`)
+/// over its samples, each sample's row of poses filling the sums of every step at once
+/// ([`FaceSums`]), so every pose is read once and nothing is stored per sample. The modes run
+/// in parallel.
+fn streamed_events(
+    scene: &Scene,
+    options: &PlannerOptions,
+    frame: &Frame,
+) -> Result<Vec<Vec<PolytopeMode>>, PlannerError> {
+    let rect = scene.other_vehicle_rectangle();
+    let radius = scene.ego.safe_radius;
+    check_delta_inputs(&rect, radius)?;
+    let horizon = scene.horizon;
+    // (obstacle, weight, modes pooled).
+    let mut groups: Vec<(usize, f64, std::ops::Range<usize>)> = Vec::new();
+    for (j, o) in scene.obstacles.iter().enumerate() {
+        if options.unimodal && o.modes.len() > 1 {
+            groups.push((j, 1.0, 0..o.modes.len()));
+        } else {
+            groups.extend(
+                o.modes
+                    .iter()
+                    .enumerate()
+                    .map(|(k, m)| (j, m.weight, k..k + 1)),
+            );
+        }
+    }
+    let sums: Vec<Result<Vec<FaceSums>, PlannerError>> = groups
+        .par_iter()
+        .map(|(j, _, ks)| {
+            let mut acc = vec![FaceSums::default(); horizon];
+            for k in ks.clone() {
+                let mode = &scene.obstacles[*j].modes[k];
+                for s in 0..mode.x.len() {
+                    let rows = (mode.x.get(s), mode.y.get(s), mode.yaw.get(s));
+                    let (Some(xs), Some(ys), Some(yaws)) = rows else {
+                        return Err(missing_step(scene, *j, k, s, 0));
+                    };
+                    let found = xs.len().min(ys.len()).min(yaws.len());
+                    if found < horizon {
+                        return Err(missing_step(scene, *j, k, s, found));
+                    }
+                    for (t, a) in acc.iter_mut().enumerate() {
+                        let pose = Pose::new(xs[t], ys[t], yaws[t]);
+                        // The message is built only for a bad pose.
+                        if !pose.is_finite() {
+                            pose.check_finite(&format!("pose {s}"))?;
+                        }
+                        a.push(&pose_deltas(&rect, &pose, options.faces, radius, frame));
+                    }
+                }
+            }
+            Ok(acc)
         })
-        .collect()
+        .collect();
+    let sums = sums.into_iter().collect::<Result<Vec<_>, _>>()?;
+    let mut out = Vec::with_capacity(scene.obstacles.len() * horizon);
+    for j in 0..scene.obstacles.len() {
+        for t in 0..horizon {
+            let modes = groups
+                .iter()
+                .zip(&sums)
+                .filter(|((g, _, _), _)| *g == j)
+                .map(|((_, weight, _), acc)| {
+                    Ok(PolytopeMode {
+                        weight: *weight,
+                        faces: acc[t].faces(scene, options)?,
+                    })
+                })
+                .collect::<Result<Vec<_>, PlannerError>>()?;
+            out.push(modes);
+        }
+    }
+    Ok(out)
+}
+
+/// The error of a sample whose pose rows are shorter than the horizon (as [`Scene::poses`]).
+fn missing_step(scene: &Scene, j: usize, k: usize, s: usize, found: usize) -> PlannerError {
+    SceneError::Horizon {
+        obstacle: j,
+        mode: k,
+        sample: s,
+        field: "x, y or yaw",
+        found,
+        horizon: scene.horizon,
+    }
+    .into()
 }
 
 /// The four faces of one mode of the scenario planner: the box's deterministic deltas.
@@ -125,7 +257,7 @@ fn polytope_modes(
         .map(|(weight, poses)| {
             let faces = match method {
                 Method::Scenario => scenario_faces(scene, &poses, frame)?,
-                _ => estimated_faces(scene, &poses, options, frame)?,
+                _ => estimated_faces(scene, poses.iter().copied(), options, frame)?,
             };
             Ok(PolytopeMode { weight, faces })
         })
@@ -149,6 +281,20 @@ pub fn events_cached(
     let keys: Vec<(usize, usize)> = (0..scene.obstacles.len())
         .flat_map(|j| (1..=scene.horizon).map(move |t| (j, t)))
         .collect();
+    if cache.is_none() && method != Method::Scenario {
+        // Nothing needs the poses gathered (no cache key): estimate as they are read.
+        let modes = streamed_events(scene, options, frame)?;
+        return Ok(keys
+            .iter()
+            .zip(modes)
+            .map(|(&(j, t), modes)| AvoidEvent {
+                obstacle: j,
+                step: t,
+                q: q_of(t),
+                polytope: UncertainPolytope { modes },
+            })
+            .collect());
+    }
     let found: Vec<Result<Found, PlannerError>> = keys
         .par_iter()
         .map(|&(j, t)| {

@@ -169,6 +169,84 @@ pub fn delta_samples(
     Ok(faces.map(|f| f.iter().map(|c| delta_from_face(c, safe_radius)).collect()))
 }
 
+/// The uncertain coefficients of faces 1 and 2 (`result[0]`, `result[1]`) of `rect` at one
+/// world `pose`, in `frame`: the values [`delta_samples`] gives for that pose, bit for bit.
+/// Faces 3 and 4 follow from them ([`opposite_offsets`]). For estimating moments as the poses
+/// are read, without storing the samples ([`for_each_delta`]).
+#[inline]
+pub fn pose_deltas(
+    rect: &Rectangle,
+    pose: &Pose,
+    convention: FaceConvention,
+    safe_radius: f64,
+    frame: &Frame,
+) -> [Vector3<f64>; 2] {
+    let rt = frame.rotation.transpose();
+    let shifted = Pose::new(pose.x - frame.origin.x, pose.y - frame.origin.y, pose.yaw);
+    let c = face_coefficients(rect, &shifted, convention);
+    std::array::from_fn(|i| {
+        let a = rt * Vector2::new(c[i].x, c[i].y);
+        delta_from_face(&Vector3::new(a.x, a.y, c[i].z), safe_radius)
+    })
+}
+
+/// The offsets `o_1`, `o_2` with `delta_3 = o_1 - delta_1` and `delta_4 = o_2 - delta_2` for
+/// every pose and frame: opposite faces of a rectangle have opposite normals (`a_3 = -a_1`,
+/// exactly, also after the frame's rotation) and offsets whose sum `b_1 + b_3` does not
+/// depend on the pose (minus the width, or the length, in either convention), so
+/// `o_i = (0, 0, 2 safe_radius - (b_i + b_{i+2}))`. Opposite faces therefore share one
+/// covariance.
+pub fn opposite_offsets(
+    rect: &Rectangle,
+    convention: FaceConvention,
+    safe_radius: f64,
+) -> [Vector3<f64>; 2] {
+    let c = face_coefficients(rect, &Pose::new(0.0, 0.0, 0.0), convention);
+    std::array::from_fn(|i| Vector3::new(0.0, 0.0, 2.0 * safe_radius - (c[i].z + c[i + 2].z)))
+}
+
+/// The checks of [`for_each_delta`] that do not depend on the poses, for a caller that
+/// calls [`pose_deltas`] itself: a valid rectangle, a finite non-negative `safe_radius`.
+///
+/// Errors: a bad rectangle, a non-finite or negative `safe_radius`.
+pub fn check_delta_inputs(rect: &Rectangle, safe_radius: f64) -> Result<(), PlanningError> {
+    check_finite(|| "safe_radius".to_string(), safe_radius)?;
+    if safe_radius < 0.0 {
+        return Err(PlanningError::NegativeMargin(safe_radius));
+    }
+    rect.validate()
+}
+
+/// Calls `f` with [`pose_deltas`] of every pose, in order, storing nothing: one pass for
+/// moments estimated as the poses are read (the faces of [`delta_samples`] without its four
+/// vectors). Returns the number of poses.
+///
+/// Errors: no poses, a non-finite pose (named by its index), a non-finite or negative
+/// `safe_radius`, a bad rectangle.
+pub fn for_each_delta(
+    rect: &Rectangle,
+    poses: impl IntoIterator<Item = Pose>,
+    convention: FaceConvention,
+    safe_radius: f64,
+    frame: &Frame,
+    mut f: impl FnMut([Vector3<f64>; 2]),
+) -> Result<usize, PlanningError> {
+    check_delta_inputs(rect, safe_radius)?;
+    let mut n = 0;
+    for pose in poses {
+        // The message is built only for a bad pose (see face_samples).
+        if !pose.is_finite() {
+            pose.check_finite(&format!("pose {n}"))?;
+        }
+        f(pose_deltas(rect, &pose, convention, safe_radius, frame));
+        n += 1;
+    }
+    if n == 0 {
+        return Err(PlanningError::NoSamples);
+    }
+    Ok(n)
+}
+
 /// The samples of one face as an N x 3 matrix, one sample per row.
 pub fn samples_to_matrix(samples: &[Vector3<f64>]) -> DMatrix<f64> {
     DMatrix::from_fn(samples.len(), 3, |r, c| samples[r][c])
@@ -332,6 +410,61 @@ mod tests {
         let m = samples_to_matrix(&shifted[2]);
         assert_eq!(m.shape(), (2, 3));
         assert_eq!(m[(1, 2)], shifted[2][1].z);
+    }
+
+    #[test]
+    fn streamed_deltas_equal_the_stored_ones_and_opposite_faces_are_reflections() {
+        let poses = [
+            Pose::new(880.0, 1415.0, 2.9),
+            Pose::new(879.0, 1416.0, -3.1),
+            Pose::new(-3.0, 2.0, 0.7),
+        ];
+        let r = 2.23606797749979;
+        for convention in [FaceConvention::Authors, FaceConvention::Footprint] {
+            for frame in [
+                Frame::identity(),
+                Frame::shifted(Vector2::new(859.2, 1431.0)),
+                Frame::from_yaw(-0.74, Vector2::new(859.2, 1431.0)),
+            ] {
+                let stored = delta_samples(&ov(), &poses, convention, r, &frame).unwrap();
+                let mut streamed = Vec::new();
+                let n = for_each_delta(&ov(), poses, convention, r, &frame, |d| streamed.push(d))
+                    .unwrap();
+                assert_eq!(n, 3);
+                let o = opposite_offsets(&ov(), convention, r);
+                for (s, d) in streamed.iter().enumerate() {
+                    assert_eq!(d[0], stored[0][s]);
+                    assert_eq!(d[1], stored[1][s]);
+                    // The offsets, against the stored faces 3 and 4.
+                    for i in 0..2 {
+                        assert!((o[i] - d[i] - stored[i + 2][s]).amax() < 1e-9);
+                    }
+                }
+            }
+        }
+        // By hand (Authors, W = 2.5, L = 4.5): b_1 + b_3 = -W, b_2 + b_4 = -L.
+        let o = opposite_offsets(&ov(), FaceConvention::Authors, 1.0);
+        assert_eq!(o[0], Vector3::new(0.0, 0.0, 4.5));
+        assert_eq!(o[1], Vector3::new(0.0, 0.0, 6.5));
+        let f = Frame::identity();
+        let none: [Pose; 0] = [];
+        assert_eq!(
+            for_each_delta(&ov(), none, FaceConvention::Authors, 1.0, &f, |_| {}),
+            Err(PlanningError::NoSamples)
+        );
+        assert!(for_each_delta(
+            &ov(),
+            [Pose::new(0.0, f64::NAN, 0.0)],
+            FaceConvention::Authors,
+            1.0,
+            &f,
+            |_| {}
+        )
+        .is_err());
+        assert!(matches!(
+            for_each_delta(&ov(), poses, FaceConvention::Authors, -1.0, &f, |_| {}),
+            Err(PlanningError::NegativeMargin(_))
+        ));
     }
 
     #[test]

@@ -12,8 +12,8 @@ pub mod faces;
 pub mod scenario_box;
 
 pub use faces::{
-    delta_from_face, delta_samples, face_coefficients, face_samples, is_outside, samples_to_matrix,
-    FaceConvention,
+    check_delta_inputs, delta_from_face, delta_samples, face_coefficients, face_samples,
+    for_each_delta, is_outside, opposite_offsets, pose_deltas, samples_to_matrix, FaceConvention,
 };
 pub use scenario_box::ScenarioBox;
 

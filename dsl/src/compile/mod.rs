@@ -49,6 +49,7 @@ pub mod prove_bounds;
 pub mod reachability;
 pub mod reformulate;
 pub mod risk_rows;
+pub mod simplex;
 pub mod snapshot;
 pub mod variable_bounds;
 

@@ -23,4 +23,4 @@ pub use error::UncertaintyError;
 pub use factor::{factor_psd, symmetric_eigen, PSD_TOLERANCE, SYMMETRY_TOLERANCE};
 pub use gaussian::Gaussian;
 pub use gmm::{Gmm, Mode, WEIGHT_SUM_TOLERANCE};
-pub use moments::{EstimatedGmm, EstimatedMode, LabelledSamples};
+pub use moments::{EstimatedGmm, EstimatedMode, LabelledSamples, MomentAccumulator};

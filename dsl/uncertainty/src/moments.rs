@@ -1,9 +1,10 @@
 //! Moments estimated from mode-labelled samples (Assumption 2 of the paper).
 //!
 //! Means are sample means, covariances have divisor `N_k - 1`, and each estimate keeps its `N_k`
-//! for the robustification of Theorem 1. Estimation is two-pass (mean, then centred products),
-//! which stays accurate for face coefficients with offsets of about 1e3, and allocates nothing
-//! per sample.
+//! for the robustification of Theorem 1. Estimation from stored samples is two-pass (mean,
+//! then centred products), which stays accurate for face coefficients with offsets of about
+//! 1e3, and allocates nothing per sample; [`MomentAccumulator`] estimates in one pass as the
+//! samples are made (shifted sums, equally accurate), without storing them.
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -252,6 +253,176 @@ impl EstimatedMode {
     }
 }
 
+impl EstimatedMode {
+    /// The moments of `offset - delta` for the samples of `delta` these moments came from:
+    /// mean `offset - mu_hat`, the same covariance and count. Opposite faces of a box have
+    /// `delta_3 = offset - delta_1` for every sample (the same normal negated, offsets summing
+    /// to a constant), so their moments need one estimate.
+    ///
+    /// ```
+    /// use nalgebra::dvector;
+    /// use riskcone_uncertainty::EstimatedMode;
+    /// let m = EstimatedMode::from_arrays(&[[1.0, 0.0], [3.0, 2.0]])?;
+    /// let o = m.opposite(&[0.0, 10.0])?;
+    /// // From the samples (-1, 10) and (-3, 8) directly: mean (-2, 9), the same covariance.
+    /// assert_eq!(o.mean(), &dvector![-2.0, 9.0]);
+    /// assert_eq!(o.cov(), m.cov());
+    /// # Ok::<(), riskcone_uncertainty::UncertaintyError>(())
+    /// ```
+    ///
+    /// Errors: an offset of another dimension, a non-finite result.
+    pub fn opposite(&self, offset: &[f64]) -> Result<EstimatedMode, UncertaintyError> {
+        if offset.len() != self.dim() {
+            return Err(UncertaintyError::DimensionMismatch {
+                what: "offset of the opposite face vs dimension of delta".into(),
+                expected: self.dim(),
+                got: offset.len(),
+            });
+        }
+        let mean = DVector::from_iterator(
+            offset.len(),
+            offset.iter().zip(self.mean.iter()).map(|(o, m)| o - m),
+        );
+        if let Some(v) = mean.iter().find(|v| !v.is_finite()) {
+            return Err(UncertaintyError::NonFinite {
+                what: "mean of the opposite face".into(),
+                value: *v,
+            });
+        }
+        Ok(EstimatedMode {
+            mean,
+            cov: self.cov.clone(),
+            n: self.n,
+        })
+    }
+}
+
+/// Sample mean and covariance (divisor `n - 1`) of fixed-size samples in one pass, without
+/// storing them (the face coefficients of every sampled pose, estimated as the poses are read).
+///
+/// Sums of the samples and of their products are taken about the first sample (shifted
+/// sums), so that a large common offset (face offsets of about 1e3 m) does not cancel digits:
+/// the result equals the two-pass estimate of [`EstimatedMode::from_arrays`] to round-off, and
+/// a coordinate that never changes gets exactly zero variance, as there.
+///
+/// ```
+/// use riskcone_uncertainty::{EstimatedMode, MomentAccumulator};
+/// let samples = [[1.0, 2.0], [3.0, 6.0], [5.0, 7.0]];
+/// let mut acc = MomentAccumulator::<2>::new();
+/// for s in &samples {
+///     acc.push(s);
+/// }
+/// let m = acc.estimate()?;
+/// // By hand: mean (3, 5), deviations (-2, -3), (0, 1), (2, 2), divisor 2.
+/// assert_eq!(m.mean().as_slice(), &[3.0, 5.0]);
+/// assert_eq!(m.cov()[(0, 1)], 5.0);
+/// # Ok::<(), riskcone_uncertainty::UncertaintyError>(())
+/// ```
+#[derive(Clone, Debug, PartialEq)]
+pub struct MomentAccumulator<const D: usize> {
+    shift: [f64; D],
+    sum: [f64; D],
+    products: [[f64; D]; D],
+    n: usize,
+    non_finite: Option<(usize, usize, f64)>,
+}
+
+impl<const D: usize> Default for MomentAccumulator<D> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const D: usize> MomentAccumulator<D> {
+    /// No samples yet.
+    pub fn new() -> Self {
+        Self {
+            shift: [0.0; D],
+            sum: [0.0; D],
+            products: [[0.0; D]; D],
+            n: 0,
+            non_finite: None,
+        }
+    }
+
+    /// Samples so far.
+    pub fn count(&self) -> usize {
+        self.n
+    }
+
+    /// Add one sample. A non-finite entry is remembered (the first one) and makes
+    /// [`estimate`](Self::estimate) fail; the sums then skip that sample.
+    #[inline]
+    pub fn push(&mut self, x: &[f64; D]) {
+        if let Some(j) = x.iter().position(|v| !v.is_finite()) {
+            if self.non_finite.is_none() {
+                self.non_finite = Some((self.n, j, x[j]));
+            }
+            self.n += 1;
+            return;
+        }
+        if self.n == 0 {
+            self.shift = *x;
+        }
+        let mut d = [0.0; D];
+        for j in 0..D {
+            d[j] = x[j] - self.shift[j];
+            self.sum[j] += d[j];
+        }
+        // Upper triangle only; estimate mirrors it.
+        for r in 0..D {
+            for c in r..D {
+                self.products[r][c] += d[r] * d[c];
+            }
+        }
+        self.n += 1;
+    }
+
+    /// The mean and covariance (divisor `n - 1`) of the samples pushed.
+    ///
+    /// Errors: `D = 0`, fewer than 2 samples, a non-finite sample entry (named by sample and
+    /// coordinate), moments that overflow.
+    pub fn estimate(&self) -> Result<EstimatedMode, UncertaintyError> {
+        if D == 0 {
+            return Err(UncertaintyError::Empty {
+                what: "sample dimension".into(),
+            });
+        }
+        if let Some((i, j, value)) = self.non_finite {
+            return Err(UncertaintyError::NonFinite {
+                what: format!("sample {i}, coordinate {j}"),
+                value,
+            });
+        }
+        let n = self.n;
+        if n < 2 {
+            return Err(UncertaintyError::TooFewSamples { mode: None, got: n });
+        }
+        let nf = n as f64;
+        let mean_shift: Vec<f64> = self.sum.iter().map(|s| s / nf).collect();
+        let divisor = (n - 1) as f64;
+        let mut cov = DMatrix::zeros(D, D);
+        for r in 0..D {
+            for c in r..D {
+                // sum (d_r - dbar_r)(d_c - dbar_c) = sum d_r d_c - n dbar_r dbar_c.
+                let centred = self.products[r][c] - self.sum[r] * mean_shift[c];
+                let v = centred / divisor;
+                cov[(r, c)] = v;
+                cov[(c, r)] = v;
+            }
+        }
+        let mean =
+            DVector::from_iterator(D, self.shift.iter().zip(&mean_shift).map(|(s, m)| s + m));
+        if let Some(v) = cov.iter().chain(mean.iter()).find(|v| !v.is_finite()) {
+            return Err(UncertaintyError::NonFinite {
+                what: "sample moments (overflow)".into(),
+                value: *v,
+            });
+        }
+        Ok(EstimatedMode { mean, cov, n })
+    }
+}
+
 /// A mixture estimated from labelled samples: `(pi_k, moments of mode k)` for `k = 0..K`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EstimatedGmm {
@@ -497,6 +668,100 @@ mod tests {
         assert!(matches!(
             LabelledSamples::new(DMatrix::zeros(0, 2), vec![]),
             Err(UncertaintyError::Empty { .. })
+        ));
+    }
+
+    #[test]
+    fn one_pass_accumulator_matches_the_two_pass_estimate() {
+        // Face-like samples: b about 1e3 with a spread of a few metres, one coordinate
+        // constant. The reference is the two-pass estimate (a second method) and, for the
+        // variance of t, a direct count.
+        let rows: Vec<[f64; 3]> = (0..5000)
+            .map(|i| {
+                let t = ((i * 37) % 101) as f64 / 10.0 - 5.0;
+                [0.6 + t * 1e-3, 0.8, 1000.0 + t * 0.5 + (i % 3) as f64]
+            })
+            .collect();
+        let mut acc = MomentAccumulator::<3>::new();
+        for r in &rows {
+            acc.push(r);
+        }
+        assert_eq!(acc.count(), 5000);
+        let one = acc.estimate().unwrap();
+        let two = EstimatedMode::from_arrays(&rows).unwrap();
+        assert_eq!(one.n(), two.n());
+        for k in 0..3 {
+            assert!((one.mean()[k] - two.mean()[k]).abs() <= 1e-13 * two.mean()[k].abs());
+        }
+        let scale = two.cov().amax();
+        assert!((one.cov() - two.cov()).amax() <= 1e-12 * scale);
+        // The constant coordinate: exactly zero variance and covariances, as two-pass.
+        for k in 0..3 {
+            assert_eq!(one.cov()[(1, k)], 0.0);
+            assert_eq!(one.cov()[(k, 1)], 0.0);
+        }
+        assert_eq!(one.mean()[1], 0.8);
+        let ts: Vec<f64> = (0..5000)
+            .map(|i| ((i * 37) % 101) as f64 / 10.0 - 5.0)
+            .collect();
+        let tm = ts.iter().sum::<f64>() / 5000.0;
+        let tv = ts.iter().map(|t| (t - tm) * (t - tm)).sum::<f64>() / 4999.0;
+        assert!((one.cov()[(0, 0)] - tv * 1e-6).abs() < 1e-12 * tv * 1e-6);
+    }
+
+    #[test]
+    fn accumulator_errors() {
+        let mut acc = MomentAccumulator::<2>::new();
+        assert!(matches!(
+            acc.estimate(),
+            Err(UncertaintyError::TooFewSamples { got: 0, .. })
+        ));
+        acc.push(&[1.0, 2.0]);
+        assert!(matches!(
+            acc.estimate(),
+            Err(UncertaintyError::TooFewSamples { got: 1, .. })
+        ));
+        acc.push(&[1.0, f64::NAN]);
+        acc.push(&[3.0, 4.0]);
+        match acc.estimate() {
+            Err(UncertaintyError::NonFinite { what, .. }) => {
+                assert_eq!(what, "sample 1, coordinate 1")
+            }
+            other => panic!("{other:?}"),
+        }
+        let mut big = MomentAccumulator::<1>::new();
+        for v in [1.0e200, -1.0e200, 0.0] {
+            big.push(&[v]);
+        }
+        assert!(matches!(
+            big.estimate(),
+            Err(UncertaintyError::NonFinite { .. })
+        ));
+    }
+
+    #[test]
+    fn opposite_face_moments_equal_those_of_the_reflected_samples() {
+        // delta' = offset - delta sample by sample, estimated directly (the reference).
+        let rows: Vec<[f64; 3]> = (0..200)
+            .map(|i| {
+                let t = (i % 13) as f64 - 6.0;
+                [0.6 + t * 0.01, -0.8 + t * 0.02, 30.0 + t * 0.7]
+            })
+            .collect();
+        let offset = [0.0, 0.0, 7.5];
+        let reflected: Vec<[f64; 3]> = rows
+            .iter()
+            .map(|r| [offset[0] - r[0], offset[1] - r[1], offset[2] - r[2]])
+            .collect();
+        let m = EstimatedMode::from_arrays(&rows).unwrap();
+        let direct = EstimatedMode::from_arrays(&reflected).unwrap();
+        let o = m.opposite(&offset).unwrap();
+        assert_eq!(o.n(), direct.n());
+        assert!((o.mean() - direct.mean()).amax() < 1e-13);
+        assert!((o.cov() - direct.cov()).amax() < 1e-13);
+        assert!(matches!(
+            m.opposite(&[1.0]),
+            Err(UncertaintyError::DimensionMismatch { .. })
         ));
     }
 
