@@ -13,7 +13,8 @@ use riskcone_dsl::risk::{AvoidEvent, FaceDelta, PolytopeMode, UncertainPolytope}
 use riskcone_dsl::uncertainty::{Gaussian, MomentAccumulator};
 use riskcone_dsl::VecExpr;
 use riskcone_planning::{
-    check_delta_inputs, for_each_delta, opposite_offsets, pose_deltas, Frame, Pose, ScenarioBox,
+    check_delta_inputs, for_each_delta, opposite_offsets, pose_deltas_sc, sin_cos_batch, Frame,
+    Pose, ScenarioBox,
 };
 use std::collections::HashMap;
 use std::hash::{Hash, Hasher};
@@ -137,6 +138,7 @@ fn streamed_events(
         .par_iter()
         .map(|(j, _, ks)| {
             let mut acc = vec![FaceSums::default(); horizon];
+            let mut sc = vec![(0.0, 0.0); horizon];
             for k in ks.clone() {
                 let mode = &scene.obstacles[*j].modes[k];
                 for s in 0..mode.x.len() {
@@ -148,13 +150,16 @@ fn streamed_events(
                     if found < horizon {
                         return Err(missing_step(scene, *j, k, s, found));
                     }
+                    // The row's sines and cosines together (they overlap in the processor).
+                    sin_cos_batch(&yaws[..horizon], &mut sc);
                     for (t, a) in acc.iter_mut().enumerate() {
                         let pose = Pose::new(xs[t], ys[t], yaws[t]);
                         // The message is built only for a bad pose.
                         if !pose.is_finite() {
                             pose.check_finite(&format!("pose {s}"))?;
                         }
-                        a.push(&pose_deltas(&rect, &pose, options.faces, radius, frame));
+                        let d = pose_deltas_sc(&rect, &pose, sc[t], options.faces, radius, frame);
+                        a.push(&d);
                     }
                 }
             }

@@ -57,7 +57,19 @@ pub fn face_coefficients(
     convention: FaceConvention,
 ) -> [Vector3<f64>; 4] {
     let (s, c) = pose.yaw.sin_cos();
-    let (cx, cy) = (pose.x, pose.y);
+    faces_at(rect, pose.x, pose.y, s, c, convention)
+}
+
+/// [`face_coefficients`] at centre `(cx, cy)` with `(s, c)` the sine and cosine of the yaw.
+#[inline(always)]
+fn faces_at(
+    rect: &Rectangle,
+    cx: f64,
+    cy: f64,
+    s: f64,
+    c: f64,
+    convention: FaceConvention,
+) -> [Vector3<f64>; 4] {
     let (hl, hw) = (0.5 * rect.length, 0.5 * rect.width);
     match convention {
         FaceConvention::Authors => [
@@ -170,9 +182,11 @@ pub fn delta_samples(
 }
 
 /// The uncertain coefficients of faces 1 and 2 (`result[0]`, `result[1]`) of `rect` at one
-/// world `pose`, in `frame`: the values [`delta_samples`] gives for that pose, bit for bit.
-/// Faces 3 and 4 follow from them ([`opposite_offsets`]). For estimating moments as the poses
-/// are read, without storing the samples ([`for_each_delta`]).
+/// world `pose`, in `frame`: the values [`delta_samples`] gives for that pose, to within an
+/// ulp (the yaw's sine and cosine come from an inlined fdlibm `sincos`, not a libm call, which
+/// was half the cost of estimating scene 1's moments). Faces 3 and 4 follow from them
+/// ([`opposite_offsets`]). For estimating moments as the poses are read, without storing the
+/// samples ([`for_each_delta`]).
 #[inline]
 pub fn pose_deltas(
     rect: &Rectangle,
@@ -181,9 +195,31 @@ pub fn pose_deltas(
     safe_radius: f64,
     frame: &Frame,
 ) -> [Vector3<f64>; 2] {
+    let sc = crate::trig::sin_cos(pose.yaw);
+    pose_deltas_sc(rect, pose, sc, convention, safe_radius, frame)
+}
+
+/// [`pose_deltas`] with the sine and cosine of the pose's yaw given, `sc = (sin, cos)` (from
+/// [`sin_cos_batch`](crate::sin_cos_batch) over a row of poses).
+#[inline]
+pub fn pose_deltas_sc(
+    rect: &Rectangle,
+    pose: &Pose,
+    sc: (f64, f64),
+    convention: FaceConvention,
+    safe_radius: f64,
+    frame: &Frame,
+) -> [Vector3<f64>; 2] {
     let rt = frame.rotation.transpose();
-    let shifted = Pose::new(pose.x - frame.origin.x, pose.y - frame.origin.y, pose.yaw);
-    let c = face_coefficients(rect, &shifted, convention);
+    let (s, c) = sc;
+    let c = faces_at(
+        rect,
+        pose.x - frame.origin.x,
+        pose.y - frame.origin.y,
+        s,
+        c,
+        convention,
+    );
     std::array::from_fn(|i| {
         let a = rt * Vector2::new(c[i].x, c[i].y);
         delta_from_face(&Vector3::new(a.x, a.y, c[i].z), safe_radius)
@@ -433,8 +469,9 @@ mod tests {
                 assert_eq!(n, 3);
                 let o = opposite_offsets(&ov(), convention, r);
                 for (s, d) in streamed.iter().enumerate() {
-                    assert_eq!(d[0], stored[0][s]);
-                    assert_eq!(d[1], stored[1][s]);
+                    // To within the ulps of sin and cos, times offsets of about 1e3.
+                    assert!((d[0] - stored[0][s]).amax() < 1e-12);
+                    assert!((d[1] - stored[1][s]).amax() < 1e-12);
                     // The offsets, against the stored faces 3 and 4.
                     for i in 0..2 {
                         assert!((o[i] - d[i] - stored[i + 2][s]).amax() < 1e-9);

@@ -10,10 +10,14 @@
 
 pub mod faces;
 pub mod scenario_box;
+mod trig;
+
+pub use trig::{sin_cos, sin_cos_batch};
 
 pub use faces::{
     check_delta_inputs, delta_from_face, delta_samples, face_coefficients, face_samples,
-    for_each_delta, is_outside, opposite_offsets, pose_deltas, samples_to_matrix, FaceConvention,
+    for_each_delta, is_outside, opposite_offsets, pose_deltas, pose_deltas_sc, samples_to_matrix,
+    FaceConvention,
 };
 pub use scenario_box::ScenarioBox;
 
