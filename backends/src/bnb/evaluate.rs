@@ -180,6 +180,9 @@ pub(crate) struct Worker<S> {
     pub failures: u64,
     /// Candidates that failed the point check even after polishing.
     pub rejected: u64,
+    /// The last [`evaluate`](Self::evaluate) solved its node's relaxation: `relaxed_x` is
+    /// that node's point (the heuristics read it).
+    solved_point: bool,
 }
 
 impl<S: RelaxationSession> Worker<S> {
@@ -207,7 +210,14 @@ impl<S: RelaxationSession> Worker<S> {
             reduced_accuracy: false,
             failures: 0,
             rejected: 0,
+            solved_point: false,
         }
+    }
+
+    /// The relaxation point of the node of the last [`evaluate`](Self::evaluate), when that
+    /// evaluation solved it (`None` after an infeasible, failed or timed-out node).
+    pub fn last_point(&self) -> Option<&[f64]> {
+        self.solved_point.then_some(self.relaxed_x.as_slice())
     }
 
     /// The session's dual point with the integers' bound rows zeroed: their content is the
@@ -408,7 +418,7 @@ impl<S: RelaxationSession> Worker<S> {
     /// Evaluate `node`; with `round`, also try the rounding heuristic at a fractional point.
     pub fn evaluate(&mut self, node: &Node, ctx: &Context<'_>, round: bool) -> Evaluation {
         node.apply(&mut self.lower, &mut self.upper);
-
+        self.solved_point = false;
         let evaluation = match self.propagate(node, ctx) {
             Ok(()) => self.evaluate_applied(node, ctx, round),
             Err(()) => Evaluation {
@@ -487,7 +497,12 @@ impl<S: RelaxationSession> Worker<S> {
             Relaxed::Ray(_) | Relaxed::Failed => Outcome::Failed {
                 children: ctx.branching.branch_blind(node, &self.lower, &self.upper),
             },
-            Relaxed::Point { bound, .. } => return self.after_solve(node, ctx, bound, round),
+            Relaxed::Point { bound, .. } => {
+                let evaluation = self.after_solve(node, ctx, bound, round);
+                // `after_solve` puts the node's point back after its fixed solves.
+                self.solved_point = true;
+                return evaluation;
+            }
         };
         Evaluation {
             outcome,

@@ -92,6 +92,7 @@
 
 mod branching;
 mod clarabel_relaxation;
+mod dive;
 mod evaluate;
 mod gap;
 mod heuristic;
@@ -100,6 +101,7 @@ mod node;
 mod prepare;
 pub(crate) mod propagate;
 mod relaxation;
+mod rins;
 mod search;
 
 pub use branching::{BranchingRule, FACE_CHILDREN_MAX};

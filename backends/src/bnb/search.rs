@@ -4,7 +4,7 @@
 use super::branching::{Branching, BranchingRule};
 use super::evaluate::{Candidate, Context, Evaluation, Outcome, Worker};
 use super::gap::{allowed_gap, mip_gap, prunable, relaxation_tol};
-use super::heuristic::initial_incumbent;
+use super::heuristic::{initial_incumbent, Heuristics};
 use super::log::{LogRow, NodeLog};
 use super::node::{Node, OpenNodes};
 use super::prepare::{prepare, Prepared};
@@ -313,6 +313,7 @@ fn run<S: Relaxation>(
     );
 
     let mut tree = Tree::new(program.objective_constant);
+    let mut heuristics = Heuristics::new(&ctx);
     let mut trace = Vec::new();
     let mut last_trace = start;
     if let Some(x0) = &options.initial_solution {
@@ -366,12 +367,19 @@ fn run<S: Relaxation>(
             workers.push(new_worker()?);
         }
         let evaluations = evaluate_batch(&mut workers, &batch, &ctx, pool.as_ref());
+        let first = batch[0].clone();
         let mut improved = false;
         let mut stop = None;
         for (node, ev) in batch.drain(..).zip(evaluations) {
             let (better, s) = tree.apply(node, ev, options);
             improved |= better;
             stop = stop.or(s);
+        }
+        // Dives and RINS from the first node's point, on the main thread (deterministic).
+        if stop.is_none() {
+            let inc = tree.incumbent.as_ref();
+            let found = heuristics.after_batch(&mut workers[0], &ctx, &first, tree.nodes, inc);
+            improved |= tree.offer(found);
         }
         if log.due(improved) {
             log.row(&tree.log_row(sign), improved);
