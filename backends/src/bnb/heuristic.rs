@@ -74,7 +74,9 @@ const BASE_EVALUATIONS: u64 = 1000;
 /// [`BASE_EVALUATIONS`].
 const SHARE: f64 = 0.2;
 
-/// While there is no incumbent, a dive every this many tree nodes.
+/// While there is no incumbent, a dive every this many tree nodes, the first after this many
+/// (not at the root: a search that finds its incumbent within a few dozen nodes, as the
+/// planners' do, would only pay for the dives).
 const DIVE_EVERY: u64 = 50;
 
 /// With an incumbent, RINS at most every this many tree nodes (doubled after a call that
@@ -94,9 +96,9 @@ const DIVE_MAX: u64 = 300;
 /// first worker, at points fixed by the node count: a search gives the same result whatever
 /// the timing of its threads.
 ///
-/// - At the root, and every [`DIVE_EVERY`] nodes while there is no incumbent: dives
-///   ([`dive`](super::dive)) from the node of the batch's first evaluation, the rules in
-///   turn.
+/// - Every [`DIVE_EVERY`] nodes while there is no incumbent: dives ([`dive`](super::dive))
+///   from the node of the batch's first evaluation, the rules in turn (the first time from
+///   the root's point, all of them, then RENS around that point).
 /// - With an incumbent, from [`RINS_EVERY`] nodes on: RINS ([`rins`](super::rins)) around the
 ///   incumbent and the relaxation point of the batch's first node, then a guided dive when
 ///   RINS had nothing to search.
@@ -114,6 +116,9 @@ pub(crate) struct Heuristics {
     own_nodes: u64,
     own_iterations: u64,
     next_dive: u64,
+    /// The root's relaxation point: the first dives start there (a deep node of a search
+    /// without an incumbent often lies in a subtree without one).
+    root_point: Option<Vec<f64>>,
     rule: usize,
     next_rins: u64,
     rins_every: u64,
@@ -139,7 +144,8 @@ impl Heuristics {
             spent_iterations: 0,
             own_nodes: 0,
             own_iterations: 0,
-            next_dive: 0,
+            next_dive: DIVE_EVERY,
+            root_point: None,
             rule: 0,
             next_rins: RINS_EVERY,
             rins_every: RINS_EVERY,
@@ -186,11 +192,20 @@ impl Heuristics {
             return None;
         }
         let point = worker.last_point()?.to_vec();
+        if node.depth == 0 && self.root_point.is_none() {
+            self.root_point = Some(point.clone());
+        }
         let found = match incumbent {
             None if nodes >= self.next_dive => {
                 self.next_dive = nodes + DIVE_EVERY;
-                // At the root every rule once; later one per call, in turn.
-                let rules = if node.depth == 0 { RULES.len() } else { 1 };
+                // The first time every rule once, and RENS; later one dive per call, in turn.
+                let first = self.calls == 0;
+                let rules = if first { RULES.len() } else { 1 };
+                let root = Node::root();
+                let (node, point) = match (&self.root_point, first) {
+                    (Some(p), true) => (&root, p.clone()),
+                    _ => (node, point.clone()),
+                };
                 let mut found = None;
                 for _ in 0..rules {
                     if found.is_some() {
@@ -200,7 +215,7 @@ impl Heuristics {
                     self.rule += 1;
                     found = self.dive(worker, ctx, node, &point, rule, None, nodes);
                 }
-                if found.is_none() && node.depth == 0 {
+                if found.is_none() && first {
                     if let Some(fixings) = rens_neighbourhood(ctx, &point) {
                         let limit = RENS_NODES.min(self.allowance(nodes));
                         let iterations = self.iteration_limit(limit, nodes);
@@ -293,22 +308,28 @@ impl Heuristics {
 
 #[cfg(test)]
 mod tests {
-    use super::super::dive::tests::cover;
+    use super::super::dive::tests::{cover, with_worker};
+    use super::*;
     use crate::{BranchAndBound, Enumerate, SolveOptions, Solver, Status};
 
     #[test]
-    fn the_root_dive_gives_an_incumbent_where_rounding_fails() {
-        // The cover program's root point rounds to zero (see `dive`): with one node, only the
-        // dives after the root give a point, the optimum 2 (by hand, and by enumeration).
+    fn the_first_dives_give_an_incumbent_where_rounding_fails() {
+        // The cover program's root point rounds to zero (see `dive`); the dives due after
+        // DIVE_EVERY nodes find the optimum 2 (by hand, and by enumeration).
         let p = cover();
-        let o = SolveOptions {
-            node_limit: Some(1),
-            ..SolveOptions::default()
-        };
-        let sol = BranchAndBound::new().solve(&p, &o).unwrap();
-        assert_eq!(sol.stats.nodes, 1);
-        assert!((sol.objective.unwrap() - 2.0).abs() < 1e-9);
-        assert!(p.max_violation(&sol.x) < 1e-9);
+        let found = with_worker(&p, |worker, ctx| {
+            let mut h = Heuristics::new(ctx);
+            let root = Node::root();
+            assert!(worker.evaluate(&root, ctx, true).candidate.is_none());
+            // Not due before DIVE_EVERY nodes.
+            assert!(h.after_batch(worker, ctx, &root, 1, None).is_none());
+            assert_eq!(h.calls, 0);
+            worker.evaluate(&root, ctx, false);
+            h.after_batch(worker, ctx, &root, DIVE_EVERY, None)
+        });
+        let c = found.expect("a dive finds a point");
+        assert!((c.value - 2.0).abs() < 1e-9);
+        assert!(p.max_violation(&c.x) < 1e-9);
         let all = Enumerate::default()
             .solve(&p, &SolveOptions::default())
             .unwrap();

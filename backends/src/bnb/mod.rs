@@ -38,10 +38,10 @@
 //!   objective is [`ConeProgram::objective_value`] at that point. A supplied
 //!   [`SolveOptions::initial_solution`] and a rounding of the root point are tried first.
 //! - **Primal heuristics** (between batches, on the main thread, at points fixed by the node
-//!   count, so the result does not depend on thread timing): dives from the root and every 50
-//!   nodes while there is no incumbent (rounding by locks, by fractionality, upwards; then
-//!   towards the incumbent), RENS around the root point, and RINS around the incumbent and a
-//!   node's point once there is one; within a budget of node evaluations and interior-point
+//!   count, so the result does not depend on thread timing): dives every 50 nodes while there
+//!   is no incumbent (rounding upwards, by locks, by fractionality; then towards the
+//!   incumbent), RENS around a node's point, and RINS around the incumbent and a node's point
+//!   once there is one; within a budget of node evaluations and interior-point
 //!   iterations (1000 node evaluations plus a fifth of the tree's nodes). Their points pass
 //!   the same check as every other candidate.
 //! - **Parallel search** (`threads > 1`): batches of up to `threads` open nodes, taken in
