@@ -285,6 +285,14 @@ impl Branching {
         }
     }
 
+    /// The same groups under another rule (the variable rule only: groups are kept).
+    pub fn with_rule(&self, rule: BranchingRule) -> Branching {
+        Branching {
+            rule,
+            ..self.clone()
+        }
+    }
+
     /// True when variable branching uses pseudo-costs and strong branching.
     pub fn reliability(&self) -> bool {
         self.rule == BranchingRule::Auto

@@ -4,7 +4,7 @@
 use super::branching::{Branching, BranchingRule};
 use super::evaluate::{Candidate, Context, Evaluation, Outcome, Worker};
 use super::gap::{allowed_gap, mip_gap, prunable, relaxation_tol};
-use super::heuristic::initial_incumbent;
+use super::heuristic::{initial_incumbent, Heuristics};
 use super::log::{LogRow, NodeLog};
 use super::node::{Node, OpenNodes};
 use super::prepare::{prepare, Prepared};
@@ -333,6 +333,14 @@ fn run<S: Relaxation>(
     );
 
     let mut tree = Tree::new(program.objective_constant, prep.rows.len());
+    // The heuristics evaluate nodes only for their points and bounds: their children are
+    // never queued, so they branch by the cheap rule (no strong branching).
+    let heuristic_branching = branching.with_rule(BranchingRule::GroupsMostFractional);
+    let heuristic_ctx = Context {
+        branching: &heuristic_branching,
+        ..ctx
+    };
+    let mut heuristics = Heuristics::new(&heuristic_ctx);
     let mut trace = Vec::new();
     let mut last_trace = start;
     if let Some(x0) = &options.initial_solution {
@@ -394,12 +402,20 @@ fn run<S: Relaxation>(
             ..ctx
         };
         let evaluations = evaluate_batch(&mut workers, &batch, &batch_ctx, pool.as_ref());
+        let first = batch[0].clone();
         let mut improved = false;
         let mut stop = None;
         for (node, ev) in batch.drain(..).zip(evaluations) {
             let (better, s) = tree.apply(node, ev, options);
             improved |= better;
             stop = stop.or(s);
+        }
+        // Dives and RINS from the first node's point, on the main thread (deterministic).
+        if stop.is_none() {
+            let inc = tree.incumbent.as_ref();
+            let found =
+                heuristics.after_batch(&mut workers[0], &heuristic_ctx, &first, tree.nodes, inc);
+            improved |= tree.offer(found);
         }
         if log.due(improved) {
             log.row(&tree.log_row(sign), improved);
