@@ -21,7 +21,7 @@ use std::process::Command;
 use bench_util::*;
 use riskcone::backends::BranchAndBound;
 use riskcone::cbf;
-use riskcone::dsl::{norm2, AffExpr, ConeProgram, Model};
+use riskcone::dsl::{norm2, AffExpr, ConeProgram, Disjunction, Model};
 use riskcone::planners::{self, Method};
 use riskcone::scene::synthetic::{self, SyntheticOptions};
 
@@ -151,7 +151,7 @@ fn small_scene() -> riskcone::scene::Scene {
 #[test]
 fn measured_optimum_is_the_planners_and_the_root_bounds_it() {
     let scene = small_scene();
-    let figs = measure_planner("small", &scene, Method::Mta, 1).unwrap();
+    let figs = measure_planner("small", &scene, Method::Mta, Disjunction::BigM, 1).unwrap();
     assert_eq!(figs.bnb.len(), 1);
     assert_eq!(figs.build.len(), 1);
     assert!(figs.build[0].wall_s > 0.0 && figs.root[0].wall_s > 0.0);

@@ -9,13 +9,10 @@
 use crate::clarabel_backend::{clarabel_settings, to_clarabel_cones, to_clarabel_csc};
 use crate::solver::SolveOptions;
 use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus};
-use riskcone_dsl::compile::reachability::{BoundOracle, BoundOracleFactory};
+use riskcone_dsl::compile::reachability::{dense_terms, BoundOracle, BoundOracleFactory, ExprKey};
 use riskcone_dsl::{AffExpr, ConeProgram, ModelError};
 use std::cell::RefCell;
 use std::collections::HashMap;
-
-/// An expression's terms as `(column, coefficient bits)`, the cache key.
-pub(crate) type ExprKey = Vec<(usize, u64)>;
 
 /// Builds an [`LpOracle`] (pass it to `Model::compile_with`).
 #[derive(Clone, Copy, Debug, Default)]
@@ -80,21 +77,6 @@ pub(crate) fn lp_minimum<'s>(
         }
         _ => None,
     }
-}
-
-/// An expression's terms as a cache key and a dense cost vector over `n` columns; `None` when
-/// it has a column outside the program.
-pub(crate) fn dense_terms(e: &AffExpr, n: usize) -> Option<(ExprKey, Vec<f64>)> {
-    let mut c = vec![0.0; n];
-    let mut key = Vec::with_capacity(e.terms().len());
-    for (v, k) in e.terms() {
-        if v.index() >= n {
-            return None;
-        }
-        c[v.index()] = *k;
-        key.push((v.index(), k.to_bits()));
-    }
-    Some((key, c))
 }
 
 impl LpOracle {

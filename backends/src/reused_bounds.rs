@@ -24,10 +24,11 @@
 //! that bound is finite and above `-`[`RESIDUAL_TOL`]; otherwise the query is solved again,
 //! and its new dual kept.
 
-use crate::bounds::{dense_terms, lp_minimum, lp_solver, ExprKey};
+use crate::bounds::{lp_minimum, lp_solver};
 use clarabel::solver::DefaultSolver;
 use riskcone_dsl::compile::reachability::{
-    interval_box, BoundOracle, BoundOracleFactory, ConvexPart, VariableIntervals,
+    dense_terms, interval_box, BoundOracle, BoundOracleFactory, ConvexPart, ExprKey,
+    VariableIntervals,
 };
 use riskcone_dsl::{AffExpr, Cone, ConeProgram, CscMatrix, ModelError};
 use std::cell::RefCell;

@@ -343,6 +343,7 @@ pub(super) mod tests {
     use super::super::branching::{Branching, BranchingRule};
     use super::super::clarabel_relaxation::{ClarabelRelaxation, ClarabelSession};
     use super::super::prepare::prepare;
+    use super::super::pseudocost::PseudoCosts;
     use super::super::relaxation::{Relaxation, RelaxationProblem};
     use super::*;
     use crate::solver::SolveOptions;
@@ -367,11 +368,13 @@ pub(super) mod tests {
             .setup(&problem, &options, None)
             .unwrap();
         let mut worker = Worker::new(session, &prep, branching.groups.len());
+        let pseudocosts = PseudoCosts::new(prep.rows.len());
         let ctx = Context {
             original: p,
             program,
             prep: &prep,
             branching: &branching,
+            pseudocosts: &pseudocosts,
             options: &options,
         };
         f(&mut worker, &ctx)

@@ -20,6 +20,25 @@ use std::cell::OnceCell;
 /// to settle (propagation stops early once a sweep changes nothing).
 pub const PROPAGATION_SWEEPS: usize = 30;
 
+/// An expression's terms as `(column, coefficient bits)`: the cache key of the LP bound
+/// oracles.
+pub type ExprKey = Vec<(usize, u64)>;
+
+/// An expression's terms as a cache key and a dense cost vector over `n` columns; `None` when
+/// it has a column outside the program.
+pub fn dense_terms(e: &AffExpr, n: usize) -> Option<(ExprKey, Vec<f64>)> {
+    let mut c = vec![0.0; n];
+    let mut key = Vec::with_capacity(e.terms().len());
+    for (v, k) in e.terms() {
+        if v.index() >= n {
+            return None;
+        }
+        c[v.index()] = *k;
+        key.push((v.index(), k.to_bits()));
+    }
+    Some((key, c))
+}
+
 /// Proves intervals for affine expressions over the convex part of a model.
 pub trait BoundOracle {
     /// An interval `[lo, hi]` containing `e(x)` for every feasible `x` (infinite ends when

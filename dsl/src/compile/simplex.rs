@@ -27,7 +27,8 @@
 //! same bounds from Clarabel.
 
 use super::reachability::{
-    interval_box, BoundOracle, BoundOracleFactory, ConvexPart, VariableIntervals,
+    dense_terms, interval_box, BoundOracle, BoundOracleFactory, ConvexPart, ExprKey,
+    VariableIntervals,
 };
 use crate::error::ModelError;
 use crate::expr::AffExpr;
@@ -71,9 +72,6 @@ pub struct SimplexOracle {
     intervals: VariableIntervals,
     cache: RefCell<HashMap<ExprKey, (f64, f64)>>,
 }
-
-/// An expression's terms as `(column, coefficient bits)`, the cache key.
-type ExprKey = Vec<(usize, u64)>;
 
 /// The LP with the equalities eliminated.
 struct Reduced {
@@ -431,15 +429,9 @@ impl BoundOracle for SimplexOracle {
             return (e.constant(), e.constant());
         }
         let fallback = self.intervals.bounds(&e);
-        let mut c = vec![0.0; self.n];
-        let mut key = Vec::with_capacity(e.terms().len());
-        for (v, k) in e.terms() {
-            if v.index() >= self.n {
-                return fallback;
-            }
-            c[v.index()] = *k;
-            key.push((v.index(), k.to_bits()));
-        }
+        let Some((key, c)) = dense_terms(&e, self.n) else {
+            return fallback;
+        };
         if let Some(&(lo, hi)) = self.cache.borrow().get(&key) {
             return (lo + e.constant(), hi + e.constant());
         }
