@@ -6,7 +6,7 @@
 //! passes with a note when absent, fails when absent under `CI=true`.
 
 use nalgebra::DVector;
-use riskcone::backends::LpBounds;
+use riskcone::dsl::compile::simplex::SimplexBounds;
 use riskcone::dsl::risk::{RiskStatement, UncertainPolytope};
 use riskcone::dsl::StatementBody;
 use riskcone::planners::ego::limits;
@@ -77,7 +77,7 @@ fn scene1_mta_with_the_macro_equals_the_builder() -> Result<(), Box<dyn std::err
             };
         minimize x[T][1]^2 + x[T][2]^2 + x[T][3]^2 - x[T][0];
     }?;
-    let program = planner.model.compile_with(&LpBounds)?;
+    let program = planner.model.compile_with(&SimplexBounds)?;
     assert_eq!(program.num_binaries(), built.program.num_binaries());
     assert_eq!(program, built.program);
     Ok(())
