@@ -192,7 +192,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let stopped = stopped_runs(&runs, 12);
     if stopped.is_empty() {
-        println!("\nEvery run was proven optimal within the limit.");
+        println!("\nEvery run was decided (proven optimal or infeasible) within the limit.");
     } else {
         println!(
             "\nRuns stopped by the time limit (the largest {}):\n",
@@ -371,7 +371,11 @@ impl Cell {
 
 /// Runs stopped by the limit, the largest (binaries, then wall time) first; at most `k`.
 fn stopped_runs(runs: &[Run], k: usize) -> Vec<&Run> {
-    let mut out: Vec<&Run> = runs.iter().filter(|r| !r.proven).collect();
+    // Proven infeasible runs are decided, not stopped.
+    let mut out: Vec<&Run> = runs
+        .iter()
+        .filter(|r| !r.proven && r.status != Status::Infeasible.as_str())
+        .collect();
     out.sort_by(|a, b| {
         (b.binaries, b.wall_s)
             .partial_cmp(&(a.binaries, a.wall_s))
