@@ -11,11 +11,17 @@
 //!   `x = 22`, a right turn into the ego's lane ahead of it, and/or a left turn across it;
 //! - obstacle 2 (with 3 vehicles), in the lane to the ego's right, overtaking: straight, or a
 //!   right turn away;
-//! - obstacle 3, a second oncoming car 14 m behind obstacle 0 (straight or left turn);
-//! - obstacle 4, crossing from the left down `x = 17` (straight, right turn away, left turn
-//!   into the ego's direction);
-//! - obstacle 5, a second car crossing from the right 14 m behind obstacle 1 (straight or
-//!   right turn).
+//! - obstacle 3, a second oncoming car 14 m behind obstacle 0 (straight or a wide left turn
+//!   across the ego's lane at `x = 14`);
+//! - obstacle 4, crossing from the left down `x = 17` (straight, a right turn into the
+//!   oncoming lane, a left turn into the ego's lane ahead of it);
+//! - obstacle 5, a second car crossing from the right 14 m behind obstacle 1 (straight or a
+//!   right turn into the ego's lane ahead of it).
+//!
+//! Obstacles 3 to 5 turn wide (radius 10 to 12 m): a tight turn's heading spread, times the
+//! 20 to 25 m to the ego's start, would leave no face with room there at Boole's
+//! `eps / (T J)`, and the scene would be infeasible whatever the ego does (horizons of 12
+//! steps and more, where those turns happen).
 //!
 //! The horizon (default 8 steps of 0.5 s, as scene 1) and the number of modes kept per vehicle
 //! are options, for scaling studies.

@@ -446,4 +446,64 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn the_extra_vehicles_leave_room_at_the_start_at_boole_s_risk() {
+        // The ego standing at its start meets, for every mode and step of vehicles 3 to 5,
+        // some face's chance constraint at Boole's per-event risk eps / (T J): along the face
+        // value g = a . p0 + b - safe_radius of the mode's samples, mean(g) >= z sd(g) with
+        // z = Phi^-1(1 - eps / (T J)) (statrs). That is Lemma 1's row at q = [p0; 1], with the
+        // moments taken from the samples here rather than by the compiler. With the old 4 to
+        // 6 m turn radii seeds 0 and 2 failed (vehicle 5's right turn, 6 to 9 m short). The
+        // scene's own face convention (the authors', what the planners and the scaling study
+        // use by default); true footprints are stricter near a turn (vehicle 4's right turn
+        // passes 9 m from the start), where the ego must be elsewhere than at its start.
+        use statrs::distribution::{ContinuousCDF, Normal};
+        let std_normal = Normal::new(0.0, 1.0).unwrap();
+        for seed in 0..3 {
+            for horizon in [12, 16] {
+                let opts = SyntheticOptions {
+                    vehicles: 6,
+                    horizon,
+                    ..Default::default()
+                };
+                let s = generate(seed, &opts).unwrap();
+                let ov = s.other_vehicle_rectangle();
+                let p0 = Vector2::new(s.ego.p0[0], s.ego.p0[1]);
+                let delta = s.risk.epsilon / (s.horizon * s.obstacles.len()) as f64;
+                let z = std_normal.inverse_cdf(1.0 - delta);
+                {
+                    let conv = FaceConvention::Authors;
+                    for j in 3..6 {
+                        for k in 0..s.obstacles[j].modes.len() {
+                            for t in 1..=s.horizon {
+                                let poses = s.poses(j, k, t).unwrap();
+                                let n = poses.len() as f64;
+                                let room = (0..4)
+                                    .map(|f| {
+                                        let g: Vec<f64> = poses
+                                            .iter()
+                                            .map(|pose| {
+                                                let c = face_coefficients(&ov, pose, conv)[f];
+                                                c.x * p0.x + c.y * p0.y + c.z - s.ego.safe_radius
+                                            })
+                                            .collect();
+                                        let mean = g.iter().sum::<f64>() / n;
+                                        let var = g.iter().map(|v| (v - mean).powi(2)).sum::<f64>()
+                                            / (n - 1.0);
+                                        mean - z * var.sqrt()
+                                    })
+                                    .fold(f64::NEG_INFINITY, f64::max);
+                                assert!(
+                                    room >= 0.0,
+                                    "seed {seed} T {horizon} {conv:?} vehicle {j} mode {k} \
+                                     step {t}: {room:.2} m short"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
 }

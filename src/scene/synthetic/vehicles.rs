@@ -152,10 +152,19 @@ pub(super) fn vehicles(rng: &mut StdRng, count: usize) -> Vec<Vehicle> {
 
 /// Vehicles 3 to `count - 1`, from their own stream so that adding them leaves the draws of
 /// the first three (and so every scene of up to three vehicles) unchanged.
+///
+/// Their turns are wide (radius 10 to 12 m): a predicted sample's arc length spreads by about
+/// 2 m at 5 s, so mid-turn its heading spreads by 2 / radius, and a face whose normal turns by
+/// that much moves by the heading spread times the distance at the ego's start, 20 to 25 m
+/// away. With the 4 to 6 m radii of the first three vehicles, a turn near the intersection
+/// leaves no face with room at the ego's start at Boole's `eps / (T J)`, so a scene with
+/// these vehicles would be infeasible whatever the ego does; each turn ends in a lane
+/// (`y = 8` oncoming, `y = 0` the ego's, ahead of it).
 pub(super) fn extra_vehicles(rng: &mut StdRng, count: usize) -> Vec<Vehicle> {
     let mut out = Vec::new();
     if count > 3 {
-        // A second oncoming car, 14 m behind the first: straight or a left turn.
+        // A second oncoming car, 14 m behind the first: straight or a left turn across the
+        // ego's lane at x = 14 (from 52 m, turning after 26 m with radius 12).
         let shift = rng.random_range(-1.5..1.5);
         out.push(Vehicle {
             start: Vector2::new(52.0 + shift, 8.0),
@@ -165,14 +174,15 @@ pub(super) fn extra_vehicles(rng: &mut StdRng, count: usize) -> Vec<Vehicle> {
                 Manoeuvre::Straight,
                 Manoeuvre::Left {
                     turn_at: 26.0,
-                    radius: 6.0,
+                    radius: 12.0,
                 },
             ],
         });
     }
     if count > 4 {
-        // Crossing from the left, down x = 17: straight, a right turn away from the ego
-        // (towards -x) or a left turn into the ego's direction of travel.
+        // Crossing from the left, down x = 17: straight, a right turn away from the ego into
+        // the oncoming lane y = 8 (towards -x), or a left turn into the ego's lane y = 0 ahead
+        // of it (ending at x = 27).
         let shift = rng.random_range(-1.5..1.5);
         out.push(Vehicle {
             start: Vector2::new(17.0, 26.0 + shift),
@@ -181,18 +191,19 @@ pub(super) fn extra_vehicles(rng: &mut StdRng, count: usize) -> Vec<Vehicle> {
             modes: vec![
                 Manoeuvre::Straight,
                 Manoeuvre::Right {
-                    turn_at: 14.0 + shift,
-                    radius: 4.0,
+                    turn_at: 8.0 + shift,
+                    radius: 10.0,
                 },
                 Manoeuvre::Left {
-                    turn_at: 20.0 + shift,
-                    radius: 6.0,
+                    turn_at: 16.0 + shift,
+                    radius: 10.0,
                 },
             ],
         });
     }
     if count > 5 {
-        // A second car crossing from the right, 14 m behind the first: straight or a right turn.
+        // A second car crossing from the right, 14 m behind the first: straight or a right
+        // turn into the ego's lane y = 0 ahead of it (ending at x = 32).
         let shift = rng.random_range(-1.5..1.5);
         out.push(Vehicle {
             start: Vector2::new(22.0, -36.0 - shift),
@@ -201,8 +212,8 @@ pub(super) fn extra_vehicles(rng: &mut StdRng, count: usize) -> Vec<Vehicle> {
             modes: vec![
                 Manoeuvre::Straight,
                 Manoeuvre::Right {
-                    turn_at: 32.0 + shift,
-                    radius: 4.0,
+                    turn_at: 26.0 + shift,
+                    radius: 10.0,
                 },
             ],
         });
