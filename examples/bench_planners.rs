@@ -26,10 +26,11 @@ mod bench_util;
 use std::path::{Path, PathBuf};
 
 use bench_util::{
-    ms, ms_range, summary_of, table, timed_process, CompareRow, PlannerFigures, Timing,
-    COMPARE_HEADERS,
+    bar_chart, ms, ms_range, summary_of, table, timed_process, Bars, CompareRow, PlannerFigures,
+    Timing, COLOURS, COMPARE_HEADERS,
 };
 use clap::Parser;
+use riskcone::dsl::Disjunction;
 use riskcone::planners::montecarlo::{self, McOptions};
 use riskcone::planners::{parse_disjunction, Method};
 use riskcone::scene::{synthetic, Scene};
@@ -74,6 +75,10 @@ struct Args {
     /// Write every figure to this JSON file.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Draw scene 1's root gap (optimum minus root relaxation, % of the optimum) and node
+    /// counts per planner and formulation to this SVG (the README's picture).
+    #[arg(long)]
+    gap_svg: Option<PathBuf>,
 }
 
 fn cpu(t: &Timing) -> f64 {
@@ -232,6 +237,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         all.extend(figs);
     }
 
+    if let Some(file) = &args.gap_svg {
+        let scene1: Vec<&PlannerFigures> = all.iter().filter(|f| f.scene == "scene 1").collect();
+        if scene1.is_empty() {
+            println!("\n(root-gap chart skipped: scene 1 not loaded)");
+        } else {
+            std::fs::write(file, root_gap_chart(&scene1, &methods, &disjunctions))?;
+            println!("\nwrote {}", file.display());
+        }
+    }
+
     let mut compare_json = serde_json::Value::Null;
     if args.compare {
         let chosen: Vec<&PlannerFigures> = all
@@ -254,6 +269,52 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("\nwrote {}", file.display());
     }
     Ok(())
+}
+
+/// Root gap `(optimum - root relaxation) / |optimum|` in percent, one bar per formulation and
+/// planner, annotated with the gap and the branch-and-bound nodes.
+fn root_gap_chart(
+    figs: &[&PlannerFigures],
+    methods: &[Method],
+    disjunctions: &[Disjunction],
+) -> String {
+    let categories: Vec<String> = methods.iter().map(|m| m.paper_name().to_string()).collect();
+    let gap = |f: &PlannerFigures| match (f.optimum(), f.root_objective) {
+        (Some(o), Some(r)) if o != 0.0 => Some(100.0 * (o - r) / o.abs()),
+        _ => None,
+    };
+    let series: Vec<Bars> = disjunctions
+        .iter()
+        .zip(COLOURS)
+        .map(|(&d, colour)| Bars {
+            label: match d {
+                Disjunction::BigM => "Big-M (paper)".to_string(),
+                d => d.name().to_string(),
+            },
+            colour,
+            values: methods
+                .iter()
+                .map(|&m| {
+                    let f = figs.iter().find(|f| f.method == m && f.disjunction == d)?;
+                    let g = gap(f)?;
+                    Some((g, format!("{g:.0}%\n{} nodes", f.plan.nodes)))
+                })
+                .collect(),
+        })
+        .collect();
+    let top = series
+        .iter()
+        .flat_map(|s| s.values.iter().flatten().map(|v| v.0))
+        .fold(10.0_f64, f64::max);
+    let y_max = (top / 10.0).ceil() * 10.0 + 10.0;
+    bar_chart(
+        "Scene 1: root gap and branch-and-bound nodes by formulation",
+        "root gap, % of |optimum|",
+        &categories,
+        &series,
+        y_max,
+        10.0,
+    )
 }
 
 /// Times the Monte Carlo validation of the scene's plans: the fitted face Gaussians (once per

@@ -661,3 +661,118 @@ pub fn solve_traced(
 pub fn proven(status: Status) -> bool {
     status == Status::Optimal
 }
+
+/// One bar series of [`bar_chart`]: a legend label, a colour, and per category the bar's
+/// height (None: no bar) and the text printed above it.
+#[derive(Debug, Clone)]
+pub struct Bars {
+    /// Legend text.
+    pub label: String,
+    /// Fill colour.
+    pub colour: &'static str,
+    /// Per category: height on the chart's linear y scale, and its annotation (one or more
+    /// lines, drawn above the bar).
+    pub values: Vec<Option<(f64, String)>>,
+}
+
+/// A grouped bar chart on a linear y axis from 0 to `y_max`: one group of bars per category
+/// (one bar per series, side by side), each bar annotated above, ticks every `y_step`.
+pub fn bar_chart(
+    title: &str,
+    y_label: &str,
+    categories: &[String],
+    series: &[Bars],
+    y_max: f64,
+    y_step: f64,
+) -> String {
+    let (w, h, right) = (760.0, 460.0, 190.0);
+    let groups = categories.len().max(1) as f64;
+    let mut c = Canvas::chart((0.0, groups), (0.0, y_max), w, h, right, ("", y_label));
+    let grid = Style::stroke("#ddd", 0.6);
+    let frame = Style::stroke("#444", 1.0);
+    let mut text = String::new();
+    let mut label = |c: &Canvas, p: Vector2<f64>, dy: f64, anchor: &str, size: f64, s: &str| {
+        let (x, y) = c.px(&p);
+        let _ = writeln!(
+            text,
+            r#"<text x="{x:.1}" y="{:.1}" font-family="sans-serif" font-size="{size}" text-anchor="{anchor}">{}</text>"#,
+            y + dy,
+            s.replace('&', "&amp;").replace('<', "&lt;")
+        );
+    };
+    let mut tick = 0.0;
+    while tick <= y_max + 1e-9 {
+        c.polyline(
+            &[Vector2::new(0.0, tick), Vector2::new(groups, tick)],
+            &grid,
+        );
+        label(
+            &c,
+            Vector2::new(0.0, tick),
+            4.0,
+            "end",
+            11.0,
+            &format!("{tick} "),
+        );
+        tick += y_step;
+    }
+    let width = 0.8 / series.len().max(1) as f64;
+    for (g, name) in categories.iter().enumerate() {
+        label(
+            &c,
+            Vector2::new(g as f64 + 0.5, 0.0),
+            18.0,
+            "middle",
+            13.0,
+            name,
+        );
+        for (s, bars) in series.iter().enumerate() {
+            let Some(Some((v, note))) = bars.values.get(g) else {
+                continue;
+            };
+            let x0 = g as f64 + 0.1 + s as f64 * width;
+            let top = v.clamp(0.0, y_max);
+            c.polygon(
+                &[
+                    Vector2::new(x0, 0.0),
+                    Vector2::new(x0 + width, 0.0),
+                    Vector2::new(x0 + width, top),
+                    Vector2::new(x0, top),
+                ],
+                &Style::fill(bars.colour, 0.85),
+            );
+            // Lines stacked upwards from the bar's top, the first line lowest.
+            for (i, line) in note.lines().enumerate() {
+                let dy = -4.0 - 12.0 * (note.lines().count() - 1 - i) as f64;
+                label(
+                    &c,
+                    Vector2::new(x0 + width / 2.0, top),
+                    dy,
+                    "middle",
+                    10.0,
+                    line,
+                );
+            }
+        }
+    }
+    c.polyline(
+        &[
+            Vector2::new(0.0, y_max),
+            Vector2::new(0.0, 0.0),
+            Vector2::new(groups, 0.0),
+        ],
+        &frame,
+    );
+    let (_, cy) = c.px(&Vector2::new(0.0, y_max / 2.0));
+    let _ = writeln!(
+        text,
+        r#"<text x="16" y="{cy:.1}" font-family="sans-serif" font-size="13" text-anchor="middle" transform="rotate(-90 16 {cy:.1})">{y_label}</text>"#
+    );
+    let legend: Vec<(String, Style)> = series
+        .iter()
+        .map(|b| (b.label.clone(), Style::fill(b.colour, 0.85)))
+        .collect();
+    c.legend(&legend);
+    c.title(title);
+    c.finish().replace("</svg>", &format!("{text}</svg>"))
+}
