@@ -180,14 +180,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .filter(|r| r.status == Status::Infeasible.as_str())
         .count();
     let decided = runs.iter().filter(|r| r.proven).count() + infeasible;
+    // Feasible only with a plan in hand: a run stopped without an incumbent is undecided.
+    let feasible = runs.iter().filter(|r| r.objective.is_some()).count();
     println!(
-        "\n{} of {} runs decided within the limit; {} of {} scenes feasible ({} proven \
-         infeasible).",
+        "\n{} of {} runs decided within the limit; {} of {} scenes feasible (a plan found), \
+         {} proven infeasible, {} undecided.",
         decided,
         runs.len(),
-        runs.len() - infeasible,
+        feasible,
         runs.len(),
-        infeasible
+        infeasible,
+        runs.len() - feasible - infeasible
     );
 
     let stopped = stopped_runs(&runs, 12);
