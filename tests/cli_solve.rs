@@ -46,11 +46,14 @@ fn solves_a_misocp_and_prints_the_json_report() {
         "bound",
         "gap",
         "nodes",
+        "iterations",
         "solve_time_s",
         "x",
     ] {
         assert!(v.get(key).is_some(), "missing {key}");
     }
+    // At least the root relaxation's interior-point iterations were spent.
+    assert!(v["iterations"].as_u64().unwrap() > 0);
     assert_eq!(v["status"], "optimal");
     assert!((v["objective"].as_f64().unwrap() + 1.0).abs() < 1e-6);
     assert_eq!(v["x"].as_array().unwrap().len(), 3);
