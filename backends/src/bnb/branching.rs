@@ -293,6 +293,11 @@ impl Branching {
         }
     }
 
+    /// True when every integer is in a verified one-hot group (and there is one).
+    pub fn all_grouped(&self) -> bool {
+        !self.groups.is_empty() && self.in_group.iter().all(|&g| g)
+    }
+
     /// True when variable branching uses pseudo-costs and strong branching.
     pub fn reliability(&self) -> bool {
         self.rule == BranchingRule::Auto

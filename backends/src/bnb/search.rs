@@ -193,6 +193,17 @@ impl Tree {
     }
 }
 
+/// Whether `node` tries the rounding heuristic: the root does, unless every integer is in a
+/// verified one-hot group. There the repaired point of the group branching (tried at every
+/// node, without a solve) already offers what rounding would, and the rounding's solve with
+/// the integers fixed never changed a tree: identical nodes on scene 1's four planners and on
+/// 18 synthetic scenes (T 12 to 20), for one solve fewer, 8 % of scene 1's interior-point
+/// iterations. Programs with integers outside groups keep it (sssd-strong-20-4: 245 nodes with
+/// it, 750 without).
+fn rounds_at(node: &Node, ctx: &Context<'_>) -> bool {
+    node.depth == 0 && !ctx.branching.all_grouped()
+}
+
 /// Evaluate a batch of nodes, in parallel when it has more than one; results in batch order,
 /// node `i` always on worker `i`.
 fn evaluate_batch<S: super::relaxation::RelaxationSession>(
@@ -206,13 +217,13 @@ fn evaluate_batch<S: super::relaxation::RelaxationSession>(
             batch
                 .par_iter()
                 .zip(workers.par_iter_mut())
-                .map(|(node, w)| w.evaluate(node, ctx, node.depth == 0))
+                .map(|(node, w)| w.evaluate(node, ctx, rounds_at(node, ctx)))
                 .collect()
         }),
         _ => batch
             .iter()
             .zip(workers.iter_mut())
-            .map(|(node, w)| w.evaluate(node, ctx, node.depth == 0))
+            .map(|(node, w)| w.evaluate(node, ctx, rounds_at(node, ctx)))
             .collect(),
     }
 }
