@@ -188,15 +188,17 @@ impl Cone {
     }
 }
 
-/// The worst cone block of a point, from [`ConeProgram::relative_violation`].
+/// The worst constraint of a point (a linear row, or a nonlinear cone block), from
+/// [`ConeProgram::relative_violation`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RowViolation {
-    /// First row of the worst block (`0` when the program has no rows).
+    /// The worst linear row, or the first row of the worst nonlinear block (`0` when the
+    /// program has no rows).
     pub row: usize,
-    /// The block's [`Cone::violation`] at the point, `s = b - A x`.
+    /// Its violation at the point, `s = b - A x` ([`Cone::violation`] for a block).
     pub absolute: f64,
-    /// `absolute` divided by the block's magnitude `max(1, |b_i|, sum_j |A_ij x_j|)` (largest
-    /// over the block's rows); infinite when the point has a NaN or infinite entry.
+    /// `absolute` divided by its magnitude `max(1, |b_i|, sum_j |A_ij x_j|)` (largest over a
+    /// block's rows); infinite when the point has a NaN or infinite entry.
     pub relative: f64,
 }
 
@@ -437,10 +439,13 @@ impl ConeProgram {
         worst
     }
 
-    /// The cone block of `A x + s = b, s in K` that `x` violates most relative to the block's
-    /// magnitude: `violation / max(1, |b_i|, sum_j |A_ij x_j|)` with the largest `|b_i|` and
-    /// row activity over the block (integrality ignored). Rows whose terms cancel are judged
-    /// against the size of the terms, which is the accuracy floating point can give them.
+    /// The constraint of `A x + s = b, s in K` that `x` violates most relative to its
+    /// magnitude (integrality ignored): a row of a zero or nonnegative cone on its own, with
+    /// `violation / max(1, |b_i|, sum_j |A_ij x_j|)` (each row is its own constraint, as in
+    /// SCIP's relative tolerance), and a second-order, exponential, power or PSD cone as a whole
+    /// block, its [`Cone::violation`] over the largest `|b_i|` and row activity of its rows.
+    /// Rows whose terms cancel are judged against the size of the terms, which is the accuracy
+    /// floating point can give them.
     ///
     /// ```
     /// use riskcone_dsl::Model;
@@ -472,17 +477,8 @@ impl ConeProgram {
             worst.absolute = f64::INFINITY;
             return worst;
         }
-        let mut start = 0;
-        let mut s = Vec::new();
-        for cone in &self.cones {
-            let rows = start..start + cone.dim();
-            start = rows.end;
-            s.clear();
-            s.extend(rows.clone().map(|r| self.b[r] - ax[r]));
-            let absolute = cone.violation(&s);
-            let scale = rows
-                .clone()
-                .fold(1.0f64, |m, r| m.max(self.b[r].abs()).max(size[r]));
+        let magnitude = |r: usize| 1.0f64.max(self.b[r].abs()).max(size[r]);
+        let mut note = |row: usize, absolute: f64, scale: f64| {
             let relative = if absolute.is_nan() {
                 f64::INFINITY
             } else {
@@ -490,10 +486,37 @@ impl ConeProgram {
             };
             if relative > worst.relative {
                 worst = RowViolation {
-                    row: rows.start,
+                    row,
                     absolute,
                     relative,
                 };
+            }
+        };
+        let mut start = 0;
+        let mut s = Vec::new();
+        for cone in &self.cones {
+            let rows = start..start + cone.dim();
+            start = rows.end;
+            match cone {
+                // Each row alone: a block of many rows must not lend one row the magnitude of
+                // another (a row `-4 >= 0` next to `9e7 >= 0` is violated by 4, not 4e-8).
+                Cone::Zero(_) | Cone::Nonnegative(_) => {
+                    for r in rows {
+                        let slack = self.b[r] - ax[r];
+                        let absolute = if matches!(cone, Cone::Zero(_)) {
+                            slack.abs()
+                        } else {
+                            (-slack).max(0.0)
+                        };
+                        note(r, absolute, magnitude(r));
+                    }
+                }
+                _ => {
+                    s.clear();
+                    s.extend(rows.clone().map(|r| self.b[r] - ax[r]));
+                    let scale = rows.clone().fold(1.0f64, |m, r| m.max(magnitude(r)));
+                    note(rows.start, cone.violation(&s), scale);
+                }
             }
         }
         worst
@@ -632,6 +655,36 @@ mod tests {
             p.relative_violation(&[f64::INFINITY, 0.0]).relative,
             f64::INFINITY
         );
+    }
+
+    #[test]
+    fn each_linear_row_is_judged_by_its_own_magnitude() {
+        // No variables; the nonnegative block holds -4 >= 0 and 9e7 >= 0. By hand, the first
+        // row is violated by 4 against its own magnitude max(1, 4) = 4: relative 1 (judged with
+        // the block's largest |b| it was 4 / 9e7 = 4.4e-8, and passed).
+        let mut p = small();
+        p.n = 0;
+        p.a = CscMatrix::zeros(2, 0);
+        p.p = CscMatrix::zeros(0, 0);
+        p.q.clear();
+        p.variables.clear();
+        p.bound_rows.clear();
+        p.b = vec![-4.0, 9e7];
+        p.cones = vec![Cone::Nonnegative(2)];
+        p.rows.truncate(2);
+        assert!(p.check().is_ok());
+        let v = p.relative_violation(&[]);
+        assert_eq!((v.row, v.absolute, v.relative), (0, 4.0, 1.0));
+        // The same in an equality block: row 1 of (0, -3e-7) = 0 is 3e-7 off against 1.
+        p.b = vec![5e8, -3e-7];
+        p.cones = vec![Cone::Zero(2)];
+        let w = p.relative_violation(&[]);
+        assert_eq!(w.row, 0);
+        assert_eq!(w.relative, 1.0);
+        p.b = vec![0.0, -3e-7];
+        let w = p.relative_violation(&[]);
+        assert_eq!(w.row, 1);
+        assert!((w.relative - 3e-7).abs() < 1e-20);
     }
 
     #[test]
