@@ -21,10 +21,11 @@
 //! `b'z < min_box (A'z)'x` proves that no point of the box is feasible.
 //!
 //! # Tolerances
-//! - A point is accepted when every cone block `i` of `s = b - Ax` satisfies
-//!   `violation_i <= `[`FEASIBILITY_TOL`]` * max(1, |b_r|, sum_j |A_rj x_j|)` (largest over the
-//!   block's rows `r`; see [`ConeProgram::relative_violation`]), SCIP's relative feasibility
-//!   tolerance.
+//! - A point is accepted when every row `r` of a zero or nonnegative cone, and every other
+//!   cone block, of `s = b - Ax` satisfies
+//!   `violation <= `[`FEASIBILITY_TOL`]` * max(1, |b_r|, sum_j |A_rj x_j|)` (for a block, the
+//!   largest over its rows; see [`ConeProgram::relative_violation`]), SCIP's relative
+//!   feasibility tolerance.
 //! - An infeasibility certificate must exclude every point of the box whose unbounded sides are
 //!   cut at [`CERTIFICATE_RADIUS`] times the program's magnitude (`max(1, |b|, finite box
 //!   bounds)`): points farther out than that are beyond what a double-precision solver can tell
@@ -298,6 +299,10 @@ pub fn certifies_infeasible(program: &ConeProgram, z: &[f64], bounds: &VariableB
 /// exactly integral (scaling `d` by a factor up to 12) so that a ray from an integer point stays
 /// integral at integer steps. Returns the checked ray, scaled to a largest entry of about 1.
 ///
+/// An interior-point solver's ray carries round-off in the entries that should be 0 (`-1e-8`
+/// on a column bounded below, which no ray may decrease); when `d` fails, it is tried once more
+/// with every entry below [`RAY_NOISE`] of its largest set to 0, under the same checks.
+///
 /// ```
 /// use riskcone_backends::certificate::{improving_ray, VariableBox};
 /// use riskcone_dsl::Model;
@@ -314,6 +319,35 @@ pub fn certifies_infeasible(program: &ConeProgram, z: &[f64], bounds: &VariableB
 /// assert_eq!(improving_ray(&p, &[0.5], &[], &capped), None);
 /// ```
 pub fn improving_ray(
+    program: &ConeProgram,
+    d: &[f64],
+    integers: &[usize],
+    bounds: &VariableBox<'_>,
+) -> Option<Vec<f64>> {
+    checked_ray(program, d, integers, bounds).or_else(|| {
+        let largest = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let cleaned: Vec<f64> = d
+            .iter()
+            .map(|&v| {
+                if v.abs() <= RAY_NOISE * largest {
+                    0.0
+                } else {
+                    v
+                }
+            })
+            .collect();
+        (cleaned != d)
+            .then(|| checked_ray(program, &cleaned, integers, bounds))
+            .flatten()
+    })
+}
+
+/// Entries of a ray below this fraction of its largest are taken for round-off by
+/// [`improving_ray`]'s second try.
+pub const RAY_NOISE: f64 = 1e-7;
+
+/// [`improving_ray`]'s checks of one direction.
+fn checked_ray(
     program: &ConeProgram,
     d: &[f64],
     integers: &[usize],
@@ -347,6 +381,25 @@ pub fn improving_ray(
     for cone in &program.cones {
         let rows = start..start + cone.dim();
         start = rows.end;
+        // A linear row alone, as the point check judges it: against the block's largest terms
+        // a row `-d_j >= 0` with `d_j = -1e-8` would pass, and `x + t d` leave `x_j >= 0`. A
+        // row whose terms are all round-off (below `RAY_NOISE` of the largest entry, 1) is
+        // judged against `RAY_NOISE`: its violation then reaches the point check's absolute
+        // floor of 1 only beyond `t = 1 / (FEASIBILITY_TOL RAY_NOISE) = 1e13`.
+        if matches!(cone, Cone::Zero(_) | Cone::Nonnegative(_)) {
+            for r in rows {
+                // The row's slack is `-(A d)_r`: equal to 0, or at least 0.
+                let v = if matches!(cone, Cone::Zero(_)) {
+                    ad[r].abs()
+                } else {
+                    ad[r].max(0.0)
+                };
+                if !(v <= FEASIBILITY_TOL * size[r].max(RAY_NOISE)) {
+                    return None;
+                }
+            }
+            continue;
+        }
         let s: Vec<f64> = rows.clone().map(|r| -ad[r]).collect();
         let scale = rows.clone().fold(f64::MIN_POSITIVE, |m, r| m.max(size[r]));
         if !(cone.violation(&s) <= FEASIBILITY_TOL * scale) {
