@@ -580,3 +580,42 @@ fn branch_and_bound_matches_enumeration_on_the_new_cones() {
         );
     }
 }
+
+/// The case an earlier, random-seeded version of the test above shrank to (proptest's
+/// `seed = 7082326568041887957, alpha = 0.813558019283704`). Not a wrong answer: branch and
+/// bound solves it; the oracle `Enumerate` reports `numerical_error`, honestly, because the
+/// assignment `x0 = 0, x1 = 2` leaves the power cone's `y = 2 - x1 = 0`, so its feasible set has
+/// no interior and Clarabel cannot finish that one solve. The optimum by hand: the objective
+/// `q'x` has `q0 < 0`, `q1, q3 > 0`, `q2 < 0`, so `x0 = 2`, `x1 = -2`, `x3 = -3` at their
+/// bounds and `x2` as large as the 2 x 2 PSD block allows, the larger root of
+/// `(b14 - x2)(b16 + x2 / 2) = (b15 + 1)^2 / 2` (its off-diagonal `(b15 - x1 / 2) / sqrt 2`).
+/// Moving `x1` up to loosen that block costs `q1 = 1.87` per unit for at most about 1 more in
+/// `x2` (worth 0.12), so the corner is optimal.
+#[test]
+fn the_shrunk_power_cone_case_is_solved_and_never_misreported() {
+    let program = random_program(7082326568041887957, 0.813558019283704);
+    let (b, q) = (&program.b, &program.q);
+    let (a, c, k) = (b[14], b[16], (b[15] + 1.0).powi(2) / 2.0);
+    let x2 = (-(2.0 * c - a) + ((2.0 * c - a).powi(2) + 8.0 * (a * c - k)).sqrt()) / 2.0;
+    let want = 2.0 * q[0] - 2.0 * q[1] + x2 * q[2] - 3.0 * q[3];
+    let options = SolveOptions {
+        rel_gap: 1e-8,
+        abs_gap: 1e-9,
+        ..SolveOptions::default()
+    };
+    let bnb = BranchAndBound::new().solve(&program, &options).unwrap();
+    assert_eq!(bnb.status, Status::Optimal);
+    assert_close(bnb.objective.unwrap(), want, 1e-7, "branch and bound");
+    assert!(bnb.bound.unwrap() <= want + 1e-7);
+    assert!(program.max_violation(&bnb.x) <= 1e-6);
+    // The oracle may fail on the assignment without interior, but never claims another value.
+    let e = Enumerate::default().solve(&program, &options).unwrap();
+    assert!(
+        matches!(e.status, Status::Optimal | Status::NumericalError),
+        "{:?}",
+        e.status
+    );
+    if e.status == Status::Optimal {
+        assert_close(e.objective.unwrap(), want, 1e-6, "enumerate");
+    }
+}

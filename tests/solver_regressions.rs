@@ -92,3 +92,202 @@ fn a_maximisation_reports_a_bound_no_feasible_point_beats() {
     // A maximisation's bound is an upper bound: no feasible point lies above it.
     assert!(sol.bound.unwrap() >= want - 1e-6, "{:?}", sol.bound);
 }
+
+/// One row: `(entries (column, value), b)`, meaning `b - a'x` in the row's cone.
+type HandRow = (Vec<(usize, f64)>, f64);
+
+/// A hand-built program: one cone per listed block, with its rows.
+fn program(n: usize, blocks: &[(riskcone::dsl::Cone, Vec<HandRow>)], q: Vec<f64>) -> ConeProgram {
+    use riskcone::dsl::program::{BoundRows, RowOrigin, RowTags, StatementInfo, StatementKind};
+    use riskcone::dsl::var::{VarKind, VariableInfo};
+    use riskcone::dsl::CscMatrix;
+    let mut triplets = Vec::new();
+    let mut b = Vec::new();
+    for (_, rows) in blocks {
+        for (entries, rhs) in rows {
+            let r = b.len();
+            triplets.extend(entries.iter().map(|&(j, v)| (r, j, v)));
+            b.push(*rhs);
+        }
+    }
+    let m = b.len();
+    let p = ConeProgram {
+        n,
+        p: CscMatrix::zeros(n, n),
+        q,
+        objective_constant: 0.0,
+        objective_sign: 1.0,
+        a: CscMatrix::from_triplets(m, n, triplets),
+        b,
+        cones: blocks.iter().map(|(c, _)| *c).collect(),
+        variables: (0..n)
+            .map(|j| VariableInfo {
+                name: format!("x{j}"),
+                kind: VarKind::Continuous,
+                lower: f64::NEG_INFINITY,
+                upper: f64::INFINITY,
+            })
+            .collect(),
+        integers: Vec::new(),
+        bound_rows: vec![BoundRows::default(); n],
+        groups: Vec::new(),
+        statements: vec![StatementInfo {
+            label: "hand".into(),
+            kind: StatementKind::Constraint,
+        }],
+        rows: (0..m)
+            .map(|index| RowOrigin {
+                statement: 0,
+                index,
+                tags: RowTags::default(),
+            })
+            .collect(),
+    };
+    p.check().unwrap();
+    p
+}
+
+#[test]
+fn a_violated_row_is_not_excused_by_a_large_row_of_its_block() {
+    use riskcone::backends::certificate::point_passes;
+    use riskcone::dsl::Cone;
+    // The fuzzer's pajtest_soc_infeasible with its rows scaled and every variable removed:
+    // the constant rows -4 >= 0, 1 >= 0, 9e7 >= 0 in one nonnegative cone. -4 >= 0 is false,
+    // so the program is infeasible; judged against the block's largest |b| (9e7) the point
+    // check passed it (4 / 9e7 = 4.4e-8) and every backend said `optimal`, objective 0.
+    let p = program(
+        0,
+        &[(
+            Cone::Nonnegative(3),
+            vec![(vec![], -4.0), (vec![], 1.0), (vec![], 9e7)],
+        )],
+        vec![],
+    );
+    for (name, s) in backends() {
+        let sol = s.solve(&p, &SolveOptions::default()).unwrap();
+        assert_eq!(sol.status, Status::Infeasible, "{name}");
+    }
+    // With a variable: x >= 1 and x <= 9e7 in one block. x = 0.9 breaks the first row by 0.1
+    // against its own magnitude max(1, |b| = 1, |x| = 0.9) = 1: relative 0.1, not 1e-9.
+    let p = program(
+        1,
+        &[(
+            Cone::Nonnegative(2),
+            vec![(vec![(0, -1.0)], -1.0), (vec![(0, 1.0)], 9e7)],
+        )],
+        vec![1.0],
+    );
+    assert!(!point_passes(&p, &[0.9]));
+    assert!(point_passes(&p, &[1.0]));
+    for (name, s) in backends() {
+        let sol = s.solve(&p, &SolveOptions::default()).unwrap();
+        assert_eq!(sol.status, Status::Optimal, "{name}");
+        assert!((sol.objective.unwrap() - 1.0).abs() < 1e-6, "{name}");
+    }
+}
+
+#[test]
+fn a_ray_that_leaves_a_row_by_round_off_is_cleaned_not_passed() {
+    use riskcone::backends::certificate::{improving_ray, VariableBox};
+    use riskcone::dsl::Cone;
+    // min -y s.t. x >= 0, y >= 0 (one nonnegative cone): d = (0, 1) improves without end.
+    // The solver's d = (-1e-8, 1) leaves x >= 0 for t > x / 1e-8; judged against the block's
+    // largest terms (|d_y| = 1) it passed as it was. Now its round-off entry is set to 0 and
+    // the clean ray is checked; a real move (-1e-3) is refused.
+    let p = program(
+        2,
+        &[(
+            Cone::Nonnegative(2),
+            vec![(vec![(0, -1.0)], 0.0), (vec![(1, -1.0)], 0.0)],
+        )],
+        vec![0.0, -1.0],
+    );
+    let inf = [f64::INFINITY; 2];
+    let free = VariableBox {
+        lower: &[f64::NEG_INFINITY; 2],
+        upper: &inf,
+    };
+    assert_eq!(
+        improving_ray(&p, &[-1e-8, 1.0], &[], &free),
+        Some(vec![0.0, 1.0])
+    );
+    assert_eq!(improving_ray(&p, &[-1e-3, 1.0], &[], &free), None);
+    let sol = Clarabel.solve(&p, &SolveOptions::default()).unwrap();
+    assert_eq!(sol.status, Status::Unbounded);
+    assert!(sol.ray[0] >= 0.0 && sol.ray[1] > 0.0, "{:?}", sol.ray);
+}
+
+fn read(text: &str) -> ConeProgram {
+    riskcone::cbf::read_cbf_with(
+        text,
+        &riskcone::cbf::CbfReadOptions {
+            riskcone_comments: false,
+        },
+    )
+    .unwrap()
+}
+
+/// Open (found by tests/solver_fuzz.rs, not fixed yet): Pajarito's `pajtest_maximize` with
+/// column 1 scaled by 1e-12, `x1 = 1e12 y1`. By hand the optimum stays -9: `3 x0 = 1e-12 y1`,
+/// `x2 >= x0^2` from the cone, `x2 <= 9`, so `x0 = 3`, `y1 = 9e12`, objective
+/// `-1e-12 y1 = -9`. Branch and bound reports `optimal` -4.4e-8 with bound -1.3e-7 after one
+/// node: it takes the node relaxation's `Solved` objective as a proven bound (evaluate.rs,
+/// `RelaxStatus::Solved`), and on this scaling Clarabel's session stops at `y1 = 4e4`. The
+/// Clarabel backend alone finds -9.
+#[test]
+#[ignore = "open: a Solved node relaxation's objective is trusted as a bound"]
+fn a_column_scaled_by_1e_minus_12_keeps_its_optimum() {
+    let p = read(
+        "VER\n3\nOBJSENSE\nMIN\nVAR\n3 1\nF 3\nINT\n1\n0\nCON\n7 3\nL= 1\nL+ 3\nQ 3\n\
+         OBJACOORD\n1\n1 -1e-12\nACOORD\n7\n0 0 3.0\n0 1 -1e-12\n1 0 -1.0\n3 2 -1.0\n4 2 1.0\n\
+         5 2 -1.0\n6 0 2.0\nBCOORD\n5\n1 10.0\n2 1.0\n3 9.0\n4 1.0\n5 1.0\n",
+    );
+    let sol = BranchAndBound::new()
+        .solve(&p, &SolveOptions::default())
+        .unwrap();
+    assert!(
+        sol.bound.is_none_or(|b| b <= -9.0 + 1e-5),
+        "{:?}",
+        sol.bound
+    );
+    if sol.status == Status::Optimal {
+        assert!((sol.objective.unwrap() + 9.0).abs() < 1e-5);
+    }
+}
+
+/// Open (found by tests/solver_fuzz.rs, not fixed yet): a random program with the far bound
+/// row `0.5 x2 <= 5e11` added. Branch and bound says `infeasible` after 3 nodes, but the point
+/// `x = (-1.172864336731116, -1.811225454496486, 2.578259639424391, 1)` (from `Enumerate`)
+/// satisfies every row: checked here by hand-written arithmetic, not by the solver.
+#[test]
+#[ignore = "open: a far bound row makes branch and bound report infeasible"]
+fn a_far_bound_row_does_not_make_a_feasible_program_infeasible() {
+    let p = read(
+        "VER\n3\nOBJSENSE\nMIN\nVAR\n4 1\nF 4\nINT\n1\n3\nCON\n13 3\nL+ 9\nQ 3\nL+ 1\n\
+         OBJACOORD\n1\n3 -1.0\nACOORD\n18\n0 0 -3.0\n1 0 1.0\n2 0 -1.0\n3 1 1.0\n4 1 -1.0\n\
+         5 2 1.0\n6 2 -1.0\n7 3 1.0\n8 3 -1.0\n9 1 -3.0\n9 3 3.0\n10 0 3.0\n10 1 3.0\n10 2 3.0\n\
+         11 0 3.0\n11 2 3.0\n11 3 -1.0\n12 2 0.5\nBCOORD\n12\n0 -1.0\n1 4.0\n2 4.0\n3 4.0\n\
+         4 4.0\n5 4.0\n6 4.0\n8 1.0\n9 2.0\n10 -2.0\n11 2.0\n12 500000000000.0\n",
+    );
+    let x = [
+        -1.172864336731116,
+        -1.811225454496486,
+        2.578259639424391,
+        1.0,
+    ];
+    // s = b - A x per row; the reader puts the ten inequalities first, then the cone.
+    let rows = p.a.rows();
+    let s: Vec<f64> = (0..p.m())
+        .map(|r| p.b[r] - rows[r].iter().map(|&(j, v)| v * x[j]).sum::<f64>())
+        .collect();
+    assert_eq!(p.cones, vec![Cone::Nonnegative(10), Cone::SecondOrder(3)]);
+    assert!(s[..10].iter().all(|&v| v >= -1e-9), "{s:?}");
+    assert!(
+        s[10] + 1e-9 >= (s[11] * s[11] + s[12] * s[12]).sqrt(),
+        "{s:?}"
+    );
+    let sol = BranchAndBound::new()
+        .solve(&p, &SolveOptions::default())
+        .unwrap();
+    assert_ne!(sol.status, Status::Infeasible);
+}
