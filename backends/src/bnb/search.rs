@@ -451,7 +451,12 @@ fn run<S: Relaxation>(
                 Status::Optimal
             }
             Some(_) => Status::NumericalError,
-            None if tree.unresolved_count > 0 => Status::NumericalError,
+            // Without an incumbent, a node closed as solved (`fathomed` below +inf) is one
+            // whose integers were all fixed but whose point failed the check: its region is
+            // not proven empty, so neither is the program.
+            None if tree.unresolved_count > 0 || tree.fathomed < f64::INFINITY => {
+                Status::NumericalError
+            }
             None => Status::Infeasible,
         },
     };
