@@ -255,12 +255,16 @@ fn a_column_scaled_by_1e_minus_12_keeps_its_optimum() {
     }
 }
 
-/// Open (found by tests/solver_fuzz.rs, not fixed yet): a random program with the far bound
-/// row `0.5 x2 <= 5e11` added. Branch and bound says `infeasible` after 3 nodes, but the point
+/// Found by tests/solver_fuzz.rs: a random program with the far bound row `0.5 x2 <= 5e11`
+/// added. Branch and bound said `infeasible` after 3 nodes, but the point
 /// `x = (-1.172864336731116, -1.811225454496486, 2.578259639424391, 1)` (from `Enumerate`)
-/// satisfies every row: checked here by hand-written arithmetic, not by the solver.
+/// satisfies every row: checked here by hand-written arithmetic, not by the solver. Both leaves
+/// (the integer `x3` fixed) had relaxation points that failed the point check (Clarabel's
+/// accuracy is relative to `|b| = 5e11`) and were closed as solved; without an incumbent the
+/// search took that for infeasibility. Now it is `numerical_error`, with the bound. The
+/// optimum by hand: the objective is `-x3` with `x3 <= 1` a row, and the point has `x3 = 1`,
+/// so -1.
 #[test]
-#[ignore = "open: a far bound row makes branch and bound report infeasible"]
 fn a_far_bound_row_does_not_make_a_feasible_program_infeasible() {
     let p = read(
         "VER\n3\nOBJSENSE\nMIN\nVAR\n4 1\nF 4\nINT\n1\n3\nCON\n13 3\nL+ 9\nQ 3\nL+ 1\n\
@@ -290,4 +294,12 @@ fn a_far_bound_row_does_not_make_a_feasible_program_infeasible() {
         .solve(&p, &SolveOptions::default())
         .unwrap();
     assert_ne!(sol.status, Status::Infeasible);
+    assert_ne!(sol.status, Status::Unbounded);
+    if let Some(b) = sol.bound {
+        assert!(b <= -1.0 + 1e-6, "{b}");
+    }
+    if sol.status == Status::Optimal {
+        assert!((sol.objective.unwrap() + 1.0).abs() < 1e-6);
+    }
 }
+
