@@ -534,8 +534,8 @@ fn mutate(e: &mut Editable, g: Gene) -> Option<Effect> {
         }
         1 => {
             // x_j = c y_j for a continuous column, c = 10^k with k in -6..=6: the same optimum.
-            // (At 1e-9 and 1e-12 branch and bound still reports wrong optima: see
-            // `a_column_scaled_by_1e_minus_12_keeps_its_optimum` in tests/solver_regressions.rs.)
+            // (From 1e-9 down, wrong answers remain, all from a `Solved` Clarabel answer taken
+            // at its word: `pajtest_soc_unbounded` scaled by 1e-12 comes back `optimal`.)
             let j = pick(&continuous, g.a)?;
             let c = 10f64.powi(i32::from(g.k % 7));
             for block in &mut e.blocks {

@@ -233,7 +233,9 @@ fn read(text: &str) -> ConeProgram {
 /// `-1e-12 y1 = -9`. Branch and bound reports `optimal` -4.4e-8 with bound -1.3e-7 after one
 /// node: it takes the node relaxation's `Solved` objective as a proven bound (evaluate.rs,
 /// `RelaxStatus::Solved`), and on this scaling Clarabel's session stops at `y1 = 4e4`. The
-/// Clarabel backend alone finds -9.
+/// Clarabel backend alone finds -9. (Capping the claim by the certified dual bound when that
+/// lies more than 1e-3 below fixes this case but turns sound exponential-cone solves into
+/// `numerical_error`, whose certified bounds are that loose.)
 #[test]
 #[ignore = "open: a Solved node relaxation's objective is trusted as a bound"]
 fn a_column_scaled_by_1e_minus_12_keeps_its_optimum() {
@@ -303,3 +305,27 @@ fn a_far_bound_row_does_not_make_a_feasible_program_infeasible() {
     }
 }
 
+/// Open (found by tests/solver_fuzz.rs, not fixed yet): Pajarito's `pajtest_soc_unbounded`
+/// with column 2 scaled by 1e-9. Scaling a column changes nothing but the units, so the
+/// program stays unbounded (CBLIB's reference); branch and bound reports `optimal` 2.3e-8
+/// after a node relaxation Clarabel calls `Solved` (the same trust as above). An unbounded
+/// program has no finite lower bound, so no certified bound could catch this one.
+#[test]
+#[ignore = "open: a Solved claim without a finite certified bound is trusted"]
+fn a_column_scaled_by_1e_minus_9_stays_unbounded() {
+    let p = read(
+        "VER\n3\nOBJSENSE\nMIN\nVAR\n4 1\nF 4\nINT\n2\n0\n1\nCON\n8 3\nL= 1\nL+ 4\nQ 3\n\
+         OBJACOORD\n1\n2 1e-9\nACOORD\n10\n0 0 3.0\n0 1 -1.0\n0 2 -1e-9\n1 0 -1.0\n3 1 2.0\n\
+         3 3 -1.0\n4 1 1.0\n5 3 1.0\n6 3 -1.0\n7 0 2.0\nBCOORD\n5\n1 10.0\n2 1.0\n4 -5.0\n\
+         5 1.0\n6 1.0\n",
+    );
+    let sol = BranchAndBound::new()
+        .solve(&p, &SolveOptions::default())
+        .unwrap();
+    assert!(
+        !matches!(sol.status, Status::Optimal | Status::Infeasible),
+        "{:?} {:?}",
+        sol.status,
+        sol.objective
+    );
+}
