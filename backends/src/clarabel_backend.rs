@@ -370,6 +370,7 @@ fn solve_checked(
             .map_err(backend_error)?;
         solver.solve();
         stats.iterations += u64::from(solver.solution.iterations);
+        stats.relaxations += 1;
         stats.reduced_accuracy |= map_status(solver.solution.status).1;
         let v = verdict(program, &solver, &bounds, options, mode);
         let done = v.is_final();
@@ -411,6 +412,7 @@ fn solve_checked(
             let found = solve_checked(&plain, options, start, Mode::Feasibility)?;
             let mut stats = SolveStats {
                 iterations: stats.iterations + found.stats.iterations,
+                relaxations: stats.relaxations + found.stats.relaxations,
                 solve_time_s: start.elapsed().as_secs_f64(),
                 ..stats
             };

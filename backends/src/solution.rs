@@ -67,6 +67,11 @@ pub struct SolveStats {
     pub iterations: u64,
     /// Branch-and-bound nodes solved (1 for a continuous solve).
     pub nodes: u64,
+    /// Conic relaxation solves, retries included (for branch and bound: the nodes', strong
+    /// branching's and the heuristics'; 1 for a continuous solve). Counts the work that
+    /// reusing results saves, which `nodes` does not show.
+    #[serde(default)]
+    pub relaxations: u64,
     /// The conic solver stopped at reduced accuracy somewhere.
     pub reduced_accuracy: bool,
     /// Anytime behaviour of branch and bound: incumbent and bound over time, one point per

@@ -59,6 +59,8 @@ pub struct SolveReport {
     pub gap: Option<f64>,
     /// Branch-and-bound nodes.
     pub nodes: u64,
+    /// Conic relaxation solves (retries included).
+    pub relaxations: u64,
     /// Wall-clock seconds of the solve.
     pub solve_time_s: f64,
     /// Values in CBF variable order.
@@ -107,6 +109,7 @@ pub fn run(args: &SolveArgs, out: &mut dyn Write) -> Result<(), Box<dyn std::err
         bound: sol.bound,
         gap: sol.gap,
         nodes: sol.stats.nodes,
+        relaxations: sol.stats.relaxations,
         solve_time_s: sol.stats.solve_time_s,
         x: in_file_order(&plain, &program, &sol.x),
     };
@@ -119,6 +122,7 @@ pub fn run(args: &SolveArgs, out: &mut dyn Write) -> Result<(), Box<dyn std::err
         writeln!(out, "bound      {}", show(report.bound))?;
         writeln!(out, "gap        {}", show(report.gap))?;
         writeln!(out, "nodes      {}", report.nodes)?;
+        writeln!(out, "solves     {}", report.relaxations)?;
         writeln!(out, "time       {:.6} s", report.solve_time_s)?;
     }
     Ok(())

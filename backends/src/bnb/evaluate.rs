@@ -23,7 +23,7 @@
 
 use super::branching::{fractionality, variable_children, Branching, Target};
 use super::gap;
-use super::node::{Node, Origin};
+use super::node::{KnownRelaxation, Node, Origin};
 use super::prepare::Prepared;
 use super::pseudocost::{product_score, Observation, PseudoCosts, Side};
 use super::relaxation::{NodeRelaxation, RelaxStatus, RelaxationSession};
@@ -210,6 +210,8 @@ pub(crate) struct Worker<S> {
     node_x: Vec<f64>,
     /// Interior-point iterations spent by this worker.
     pub iterations: u64,
+    /// Relaxation solves (retries included) of this worker.
+    pub relaxations: u64,
     /// Some solve of this worker stopped at reduced accuracy.
     pub reduced_accuracy: bool,
     /// Relaxations that gave nothing usable even after the retries.
@@ -244,6 +246,7 @@ impl<S: RelaxationSession> Worker<S> {
             point: vec![0.0; n],
             node_x: vec![0.0; n],
             iterations: 0,
+            relaxations: 0,
             reduced_accuracy: false,
             failures: 0,
             rejected: 0,
@@ -389,6 +392,7 @@ impl<S: RelaxationSession> Worker<S> {
         let mut attempt = None;
         while let Some(r) = solve(self, attempt) {
             self.iterations += r.iterations;
+            self.relaxations += 1;
             self.reduced_accuracy |= r.reduced_accuracy;
             let verdict = self.judge(ctx, &r, fixed);
             let is_point = matches!(verdict, Relaxed::Point { .. });
@@ -522,7 +526,23 @@ impl<S: RelaxationSession> Worker<S> {
     }
 
     fn evaluate_applied(&mut self, node: &Node, ctx: &Context<'_>, round: bool) -> Evaluation {
-        let outcome = match self.relax(ctx, false, &mut |_| true) {
+        let relaxed = match node
+            .known
+            .as_deref()
+            .filter(|known| self.fits(ctx, &known.x))
+        {
+            // Strong branching at the parent solved this relaxation (see `KnownRelaxation`):
+            // the same result, evaluated as if solved now.
+            Some(known) => {
+                self.relaxed_x.copy_from_slice(&known.x);
+                Relaxed::Point {
+                    bound: known.bound,
+                    exact: known.exact,
+                }
+            }
+            None => self.relax(ctx, false, &mut |_| true),
+        };
+        let outcome = match relaxed {
             Relaxed::Infeasible => Outcome::Infeasible,
             Relaxed::Ray(d) if node.depth == 0 => Outcome::Unbounded(d),
             Relaxed::TimeLimit => Outcome::TimedOut,
@@ -539,6 +559,18 @@ impl<S: RelaxationSession> Worker<S> {
             }
         };
         Evaluation::new(outcome, None)
+    }
+
+    /// True when the integers of `x` lie in the node's bounds (within `int_tol`): a known
+    /// relaxation's point is then also optimal at the node's own bounds, which propagation at
+    /// the node may have tightened beyond those strong branching solved at.
+    fn fits(&self, ctx: &Context<'_>, x: &[f64]) -> bool {
+        let tol = ctx.options.int_tol;
+        x.len() == self.relaxed_x.len()
+            && ctx.prep.rows.iter().enumerate().all(|(k, row)| {
+                let v = x[row.column];
+                v >= self.lower[k] - tol && v <= self.upper[k] + tol
+            })
     }
 
     /// The repaired point (integers at `self.fixed`, continuous part as relaxed) as a
@@ -708,7 +740,8 @@ impl<S: RelaxationSession> Worker<S> {
     /// strong branching instead (best pseudo-score first, at most [`STRONG_CANDIDATES`],
     /// stopping after [`STRONG_LOOKAHEAD`] without improvement). A strong-branching child
     /// proven infeasible makes the other child the node's only one; both: `None`.
-    /// Children whose relaxation strong branching solved carry its bound.
+    /// Children whose relaxation strong branching solved carry its bound and result
+    /// ([`KnownRelaxation`]), so that evaluating them solves nothing again.
     fn reliability_branch(
         &mut self,
         node: &Node,
@@ -732,6 +765,8 @@ impl<S: RelaxationSession> Worker<S> {
             .iter()
             .find(|&&(k, _)| pc.reliable(k))
             .map(|&(k, s)| (k, s, None));
+        // The two relaxations of `best` when strong branching solved them.
+        let mut best_known: [Option<KnownRelaxation>; 2] = [None, None];
         let mut stale = 0;
         let mut tried = 0;
         if bound.is_finite() {
@@ -744,15 +779,18 @@ impl<S: RelaxationSession> Worker<S> {
                 let v = self.xint[k];
                 let s = v.floor().clamp(self.lower[k], self.upper[k] - 1.0);
                 let (lo, up) = (self.lower[k], self.upper[k]);
-                let down = self.probe(ctx, k, lo, s);
+                let (down, down_known) = self.probe(ctx, k, lo, s);
                 if down == Probe::TimeLimit {
                     break;
                 }
-                let upside = self.probe(ctx, k, s + 1.0, up);
+                let (upside, up_known) = self.probe(ctx, k, s + 1.0, up);
                 if upside == Probe::TimeLimit {
                     break;
                 }
-                let single = |side: Probe, change_lo: f64, change_up: f64| {
+                let single = |side: Probe,
+                              known: Option<KnownRelaxation>,
+                              change_lo: f64,
+                              change_up: f64| {
                     let mut child = node.child(
                         [super::node::BoundChange {
                             k: k as u32,
@@ -764,6 +802,7 @@ impl<S: RelaxationSession> Worker<S> {
                     if let Probe::Bound(b) = side {
                         child.bound = child.bound.max(b);
                     }
+                    child.known = known.map(Box::new);
                     child
                 };
                 match (down, upside) {
@@ -773,11 +812,11 @@ impl<S: RelaxationSession> Worker<S> {
                     }
                     (Probe::Infeasible, other) => {
                         self.relaxed_x.copy_from_slice(&self.node_x);
-                        return Some(vec![single(other, s + 1.0, up)]);
+                        return Some(vec![single(other, up_known, s + 1.0, up)]);
                     }
                     (other, Probe::Infeasible) => {
                         self.relaxed_x.copy_from_slice(&self.node_x);
-                        return Some(vec![single(other, lo, s)]);
+                        return Some(vec![single(other, down_known, lo, s)]);
                     }
                     (Probe::Bound(d), Probe::Bound(u)) => {
                         let mut gain = |b: f64, side: Side, distance: f64| {
@@ -798,6 +837,7 @@ impl<S: RelaxationSession> Worker<S> {
                         let score = product_score(gd, gu);
                         if best.map_or(true, |(_, bs, _)| score > bs) {
                             best = Some((k, score, Some((d, u))));
+                            best_known = [down_known, up_known];
                             stale = 0;
                         } else {
                             stale += 1;
@@ -824,8 +864,13 @@ impl<S: RelaxationSession> Worker<S> {
             match probed {
                 // Observed already: the child's bound is the probe's.
                 Some((d, u)) => {
-                    let b = if side == Side::Down { d } else { u };
+                    let (b, known) = if side == Side::Down {
+                        (d, best_known[0].take())
+                    } else {
+                        (u, best_known[1].take())
+                    };
                     child.bound = child.bound.max(b);
+                    child.known = known.map(Box::new);
                 }
                 None => {
                     child.origin = Some(Origin {
@@ -840,8 +885,15 @@ impl<S: RelaxationSession> Worker<S> {
         Some(children)
     }
 
-    /// Solve the relaxation of the node with integer `k` in `[lo, up]` (strong branching).
-    fn probe(&mut self, ctx: &Context<'_>, k: usize, lo: f64, up: f64) -> Probe {
+    /// Solve the relaxation of the node with integer `k` in `[lo, up]` (strong branching);
+    /// with the result when it is a point, for the child to reuse.
+    fn probe(
+        &mut self,
+        ctx: &Context<'_>,
+        k: usize,
+        lo: f64,
+        up: f64,
+    ) -> (Probe, Option<KnownRelaxation>) {
         let j = ctx.prep.rows[k].column;
         let saved = (
             self.lower[k],
@@ -860,18 +912,120 @@ impl<S: RelaxationSession> Worker<S> {
         self.col_lower[j] = saved.2;
         self.col_upper[j] = saved.3;
         match r {
-            Relaxed::Infeasible => Probe::Infeasible,
-            Relaxed::Point { bound, .. } => Probe::Bound(bound),
-            Relaxed::TimeLimit => Probe::TimeLimit,
-            Relaxed::Ray(_) | Relaxed::Failed => Probe::Bound(f64::NEG_INFINITY),
+            Relaxed::Infeasible => (Probe::Infeasible, None),
+            Relaxed::Point { bound, exact } => (
+                Probe::Bound(bound),
+                Some(KnownRelaxation {
+                    bound,
+                    exact,
+                    x: self.relaxed_x.clone(),
+                }),
+            ),
+            Relaxed::TimeLimit => (Probe::TimeLimit, None),
+            Relaxed::Ray(_) | Relaxed::Failed => (Probe::Bound(f64::NEG_INFINITY), None),
         }
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::branching::BranchingRule;
+    use super::super::clarabel_relaxation::{ClarabelRelaxation, ClarabelSession};
+    use super::super::prepare::prepare;
+    use super::super::relaxation::{Relaxation, RelaxationProblem};
     use super::*;
-    use riskcone_dsl::Model;
+    use riskcone_dsl::{CompileOptions, Model};
+
+    /// Run `f` with a worker (reliability branching, no pseudo-costs yet) for `p`.
+    fn with_worker<R>(
+        p: &ConeProgram,
+        f: impl FnOnce(&mut Worker<ClarabelSession>, &Context<'_>) -> R,
+    ) -> R {
+        let options = SolveOptions::default();
+        let prep = prepare(p, options.int_tol).unwrap().unwrap();
+        let program = prep.program.as_ref();
+        let branching = Branching::new(program, &prep, BranchingRule::Auto);
+        let problem = RelaxationProblem {
+            program,
+            rows: &prep.rows,
+            lower: &prep.lower,
+            upper: &prep.upper,
+        };
+        let session = ClarabelRelaxation::default()
+            .setup(&problem, &options, None)
+            .unwrap();
+        let mut worker = Worker::new(session, &prep, branching.groups.len());
+        let pseudocosts = PseudoCosts::new(prep.rows.len());
+        let ctx = Context {
+            original: p,
+            program,
+            prep: &prep,
+            branching: &branching,
+            pseudocosts: &pseudocosts,
+            options: &options,
+        };
+        f(&mut worker, &ctx)
+    }
+
+    #[test]
+    fn strong_branching_children_are_evaluated_from_their_known_relaxations() {
+        // max 5a + 4b + 3c, 2a + 3b + 2c <= 5, binaries. By hand: the relaxation takes the
+        // best ratios a (2.5), c (1.5), then b = 1/3 (value 28/3); b = 0 gives a = c = 1
+        // (value 8, integral), b = 1 leaves 2 for a (value 9, integral). Strong branching on
+        // b solves both children at the root.
+        let mut m = Model::new();
+        m.set_compile_options(CompileOptions {
+            presolve: false,
+            ..Default::default()
+        });
+        let a = m.add_binary("a").unwrap();
+        let b = m.add_binary("b").unwrap();
+        let c = m.add_binary("c").unwrap();
+        m.add((2.0 * a + 3.0 * b + 2.0 * c).leq(5.0)).unwrap();
+        m.maximize(5.0 * a + 4.0 * b + 3.0 * c);
+        let p = m.compile().unwrap();
+        with_worker(&p, |w, ctx| {
+            let root = w.evaluate(&Node::root(), ctx, true);
+            let Outcome::Solved { bound, children } = root.outcome else {
+                panic!("root: {:?}", root.outcome);
+            };
+            assert!((bound + 28.0 / 3.0).abs() < 1e-6, "{bound}");
+            assert_eq!(children.len(), 2);
+            let mut known_bounds: Vec<f64> = children
+                .iter()
+                .map(|c| c.known.as_ref().expect("strong branching solved it").bound)
+                .collect();
+            known_bounds.sort_by(f64::total_cmp);
+            assert!((known_bounds[0] + 9.0).abs() < 1e-6, "{known_bounds:?}");
+            assert!((known_bounds[1] + 8.0).abs() < 1e-6, "{known_bounds:?}");
+            for child in &children {
+                let before = w.relaxations;
+                let reused = w.evaluate(child, ctx, false);
+                let reused_solves = w.relaxations - before;
+                let fresh_node = Node {
+                    known: None,
+                    ..child.clone()
+                };
+                let before = w.relaxations;
+                let fresh = w.evaluate(&fresh_node, ctx, false);
+                let fresh_solves = w.relaxations - before;
+                // The same evaluation, one solve (the node's relaxation) fewer.
+                assert_eq!(reused_solves + 1, fresh_solves);
+                let (Outcome::Solved { bound: b1, .. }, Outcome::Solved { bound: b2, .. }) =
+                    (&reused.outcome, &fresh.outcome)
+                else {
+                    panic!("{:?} / {:?}", reused.outcome, fresh.outcome);
+                };
+                assert!((b1 - b2).abs() < 1e-6, "{b1} {b2}");
+                let (c1, c2) = (reused.candidate.unwrap(), fresh.candidate.unwrap());
+                assert!((c1.value - c2.value).abs() < 1e-6);
+                assert!(
+                    (c1.value - b1).abs() < 1e-6,
+                    "integral child settles itself"
+                );
+            }
+        });
+    }
 
     #[test]
     fn candidates_are_checked_on_the_program_relative_to_each_row() {

@@ -32,6 +32,27 @@ pub(crate) struct Node {
     /// The variable branching that made this node, when its relaxation bound should update
     /// the pseudo-costs.
     pub origin: Option<Origin>,
+    /// The node's relaxation when strong branching at its parent already solved it (boxed:
+    /// most nodes have none).
+    pub known: Option<Box<KnownRelaxation>>,
+}
+
+/// A child's relaxation solved by strong branching at its parent, at the parent's
+/// (propagated) integer bounds with the child's branching change applied: a relaxation of a
+/// superset of the child's region, so its checked bound holds for the child whatever the
+/// child's own propagation adds. Evaluating the child uses it instead of solving again when
+/// the point lies in the child's integer bounds (then it is also optimal for the child's
+/// relaxation, which lies inside the one solved). The point is checked like any solve's: the
+/// candidates it gives pass [`Candidate::checked`](super::evaluate::Candidate::checked).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct KnownRelaxation {
+    /// The relaxation's checked lower bound (minimisation sense; the solver's at full
+    /// accuracy, the certified dual bound otherwise).
+    pub bound: f64,
+    /// Whether the solve reached full accuracy.
+    pub exact: bool,
+    /// Its primal point, one value per column of the prepared program.
+    pub x: Vec<f64>,
 }
 
 /// How a child of variable branching came about: its relaxation bound minus `parent_bound`
@@ -57,6 +78,7 @@ impl Node {
             depth: 0,
             id: 0,
             origin: None,
+            known: None,
         }
     }
 
@@ -77,6 +99,7 @@ impl Node {
             depth: self.depth + 1,
             id: 0,
             origin: None,
+            known: None,
         }
     }
 
@@ -317,6 +340,7 @@ mod tests {
             depth,
             id,
             origin: None,
+            known: None,
         }
     }
 

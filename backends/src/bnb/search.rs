@@ -21,6 +21,11 @@ use std::time::{Duration, Instant};
 /// At most one trace point per this interval, besides those of new incumbents.
 const TRACE_EVERY: Duration = Duration::from_millis(20);
 
+/// Open nodes keep the relaxations strong branching solved for them
+/// ([`KnownRelaxation`](super::node::KnownRelaxation)) only while the open nodes number at
+/// most this many values of points over the program's columns (`2^24` doubles: 128 MiB).
+const KNOWN_FLOATS_MAX: usize = 1 << 24;
+
 /// Why the loop stopped.
 #[derive(Clone, Debug, PartialEq)]
 enum Stop {
@@ -97,6 +102,13 @@ impl Tree {
         for mut child in children {
             // A child may carry a better bound of its own (strong branching solved it).
             child.bound = child.bound.max(bound);
+            // A known relaxation is kept only while the open nodes could hold at most
+            // `KNOWN_FLOATS_MAX` values of points: each open node holds one at most, and
+            // one is added only below that count, so memory stays bounded whatever the tree.
+            let n = child.known.as_ref().map_or(0, |k| k.x.len());
+            if (self.open.len() + 1).saturating_mul(n) > KNOWN_FLOATS_MAX {
+                child.known = None;
+            }
             child.id = self.next_id;
             self.next_id += 1;
             self.open.push(child);
@@ -252,6 +264,7 @@ pub(crate) fn solve<S: Relaxation>(
     let stats = SolveStats {
         solve_time_s: start.elapsed().as_secs_f64(),
         iterations: solution.stats.iterations + found.stats.iterations,
+        relaxations: solution.stats.relaxations + found.stats.relaxations,
         nodes: solution.stats.nodes + found.stats.nodes,
         reduced_accuracy: solution.stats.reduced_accuracy || found.stats.reduced_accuracy,
         trace: Vec::new(),
@@ -458,6 +471,7 @@ fn run<S: Relaxation>(
     let stats = SolveStats {
         solve_time_s: start.elapsed().as_secs_f64(),
         iterations: workers.iter().map(|w| w.iterations).sum(),
+        relaxations: workers.iter().map(|w| w.relaxations).sum(),
         nodes: tree.nodes,
         reduced_accuracy: workers.iter().any(|w| w.reduced_accuracy),
         trace: Vec::new(),
