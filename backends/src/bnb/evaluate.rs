@@ -38,7 +38,8 @@ use riskcone_dsl::ConeProgram;
 pub(crate) struct Context<'a> {
     /// The program as the user gave it: candidates are checked on it.
     pub original: &'a ConeProgram,
-    /// The prepared program (with a bound row for every integer).
+    /// The prepared program (with a bound row for every integer and its Big-M rows
+    /// tightened): relaxations, bounds and certificates are computed on it.
     pub program: &'a ConeProgram,
     /// Integer rows, root bounds and box.
     pub prep: &'a Prepared<'a>,
@@ -969,10 +970,11 @@ mod tests {
 
     #[test]
     fn strong_branching_children_are_evaluated_from_their_known_relaxations() {
-        // max 5a + 4b + 3c, 2a + 3b + 2c <= 5, binaries. By hand: the relaxation takes the
-        // best ratios a (2.5), c (1.5), then b = 1/3 (value 28/3); b = 0 gives a = c = 1
-        // (value 8, integral), b = 1 leaves 2 for a (value 9, integral). Strong branching on
-        // b solves both children at the root.
+        // max 8a + 5b + 4c, 4a + 3b + 3c <= 6, binaries (no coefficient can be tightened:
+        // each binary's rest reaches 6 or more). By hand: the relaxation takes the best
+        // ratios a (2), then b = 2/3 (value 34/3); b = 0 gives a = 1, c = 2/3 (value 32/3),
+        // b = 1 leaves 3 for a = 3/4 (value 11; strong branching does not propagate).
+        // Strong branching on b solves both children at the root.
         let mut m = Model::new();
         m.set_compile_options(CompileOptions {
             presolve: false,
@@ -981,23 +983,26 @@ mod tests {
         let a = m.add_binary("a").unwrap();
         let b = m.add_binary("b").unwrap();
         let c = m.add_binary("c").unwrap();
-        m.add((2.0 * a + 3.0 * b + 2.0 * c).leq(5.0)).unwrap();
-        m.maximize(5.0 * a + 4.0 * b + 3.0 * c);
+        m.add((4.0 * a + 3.0 * b + 3.0 * c).leq(6.0)).unwrap();
+        m.maximize(8.0 * a + 5.0 * b + 4.0 * c);
         let p = m.compile().unwrap();
         with_worker(&p, |w, ctx| {
             let root = w.evaluate(&Node::root(), ctx, true);
             let Outcome::Solved { bound, children } = root.outcome else {
                 panic!("root: {:?}", root.outcome);
             };
-            assert!((bound + 28.0 / 3.0).abs() < 1e-6, "{bound}");
+            assert!((bound + 34.0 / 3.0).abs() < 1e-6, "{bound}");
             assert_eq!(children.len(), 2);
             let mut known_bounds: Vec<f64> = children
                 .iter()
                 .map(|c| c.known.as_ref().expect("strong branching solved it").bound)
                 .collect();
             known_bounds.sort_by(f64::total_cmp);
-            assert!((known_bounds[0] + 9.0).abs() < 1e-6, "{known_bounds:?}");
-            assert!((known_bounds[1] + 8.0).abs() < 1e-6, "{known_bounds:?}");
+            assert!((known_bounds[0] + 11.0).abs() < 1e-6, "{known_bounds:?}");
+            assert!(
+                (known_bounds[1] + 32.0 / 3.0).abs() < 1e-6,
+                "{known_bounds:?}"
+            );
             for child in &children {
                 let before = w.relaxations;
                 let reused = w.evaluate(child, ctx, false);
@@ -1009,20 +1014,38 @@ mod tests {
                 let before = w.relaxations;
                 let fresh = w.evaluate(&fresh_node, ctx, false);
                 let fresh_solves = w.relaxations - before;
-                // The same evaluation, one solve (the node's relaxation) fewer.
-                assert_eq!(reused_solves + 1, fresh_solves);
-                let (Outcome::Solved { bound: b1, .. }, Outcome::Solved { bound: b2, .. }) =
-                    (&reused.outcome, &fresh.outcome)
+                // b = 0: nothing propagates, the same evaluation with one solve (the node's
+                // relaxation) fewer. b = 1: propagation fixes a = 0 (4a <= 3), which the
+                // known point (a = 3/4) leaves, so the child is solved again: a = 0, c = 1,
+                // value 9 (by hand), above the known bound.
+                let up = child.changes.iter().any(|c| c.k == 1 && c.lower == 1.0);
+                if up {
+                    assert_eq!(reused_solves, fresh_solves);
+                } else {
+                    assert_eq!(reused_solves + 1, fresh_solves);
+                }
+                let (
+                    Outcome::Solved {
+                        bound: b1,
+                        children: c1,
+                    },
+                    Outcome::Solved {
+                        bound: b2,
+                        children: c2,
+                    },
+                ) = (&reused.outcome, &fresh.outcome)
                 else {
                     panic!("{:?} / {:?}", reused.outcome, fresh.outcome);
                 };
                 assert!((b1 - b2).abs() < 1e-6, "{b1} {b2}");
-                let (c1, c2) = (reused.candidate.unwrap(), fresh.candidate.unwrap());
-                assert!((c1.value - c2.value).abs() < 1e-6);
-                assert!(
-                    (c1.value - b1).abs() < 1e-6,
-                    "integral child settles itself"
-                );
+                let want = if up { -9.0 } else { -32.0 / 3.0 };
+                assert!((b1 - want).abs() < 1e-6, "{b1}");
+                assert_eq!(c1.len(), c2.len());
+                let value = |e: &Evaluation| e.candidate.as_ref().map(|c| c.value);
+                match (value(&reused), value(&fresh)) {
+                    (Some(u), Some(v)) => assert!((u - v).abs() < 1e-6, "{u} {v}"),
+                    (u, v) => assert_eq!(u, v),
+                }
             }
         });
     }

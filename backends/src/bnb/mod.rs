@@ -114,6 +114,7 @@ mod heuristic;
 mod log;
 mod node;
 mod prepare;
+mod presolve;
 pub(crate) mod propagate;
 mod pseudocost;
 mod relaxation;

@@ -2,7 +2,8 @@
 //! root bounds rounded to integers and tightened by bound propagation, the box of every
 //! column that the certificates of [`certificate`](crate::certificate) use, and, for a
 //! program without group records, the one-hot groups its rows state
-//! ([`structure`](super::structure)).
+//! ([`structure`](super::structure)); last, the Big-M rows' binary coefficients are
+//! tightened to the root box ([`presolve`](super::presolve)).
 //!
 //! Programs compiled by riskcone carry a bound row for each finite bound
 //! ([`ConeProgram::bound_rows`]). A row is used only if it has exactly the expected form (one
@@ -14,6 +15,7 @@
 //! An integer whose finite bound exceeds [`MAX_INTEGER_MAGNITUDE`] (`2^53`, beyond which not
 //! every integer is a double) is refused with an error.
 
+use super::presolve::tighten_coefficients;
 use super::propagate::{pair_bounds, Propagator};
 use super::relaxation::IntegerBoundRows;
 use super::structure::detect_groups;
@@ -27,7 +29,9 @@ pub const MAX_INTEGER_MAGNITUDE: f64 = 9_007_199_254_740_992.0;
 /// The program with a bound row for every side of every integer, and the root bounds.
 #[derive(Clone, Debug)]
 pub(crate) struct Prepared<'a> {
-    /// The program (borrowed unless rows had to be appended).
+    /// The working program (borrowed unless rows had to be appended or Big-M coefficients
+    /// were tightened, see [`presolve`](super::presolve)); relaxations are solved on it,
+    /// candidates are checked on the user's program.
     pub program: Cow<'a, ConeProgram>,
     /// Bound rows of integer `k` (`k` indexes `program.integers`).
     pub rows: Vec<IntegerBoundRows>,
@@ -211,6 +215,19 @@ pub(crate) fn prepare<'a>(
     let mut program = program;
     if !detected.is_empty() {
         program.to_mut().groups = detected;
+    }
+    // Coefficient tightening of the Big-M rows over the root box (valid for every
+    // integer-feasible point, see `presolve`): in the working copy only; the candidates are
+    // checked on the user's program. Tried on a scratch copy first so that a program with
+    // nothing to tighten stays borrowed.
+    let binary: Vec<bool> = (0..integer.len())
+        .map(|j| integer[j] && col_lower[j] == 0.0 && col_upper[j] == 1.0)
+        .collect();
+    if binary.iter().any(|&b| b) {
+        let mut scratch = program.as_ref().clone();
+        if tighten_coefficients(&mut scratch, &binary, &col_lower, &col_upper, &bound_row) > 0 {
+            program = Cow::Owned(scratch);
+        }
     }
     Ok(Some(Prepared {
         program,
