@@ -562,9 +562,11 @@ impl<S: RelaxationSession> Worker<S> {
         Evaluation::new(outcome, None)
     }
 
-    /// True when the integers of `x` lie in the node's bounds (within `int_tol`): a known
-    /// relaxation's point is then also optimal at the node's own bounds, which propagation at
-    /// the node may have tightened beyond those strong branching solved at.
+    /// True when the integers of `x` lie in the node's bounds (within `int_tol`). A known
+    /// relaxation's bound holds for the node's region in any case (see `KnownRelaxation`);
+    /// its point must also lie in the node's bounds, which the node's propagation may have
+    /// tightened beyond those strong branching solved at, to be branched on (it is then
+    /// optimal at the node's bounds too, as those lie inside the ones solved at).
     fn fits(&self, ctx: &Context<'_>, x: &[f64]) -> bool {
         let tol = ctx.options.int_tol;
         x.len() == self.relaxed_x.len()
