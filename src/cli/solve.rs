@@ -61,6 +61,8 @@ pub struct SolveReport {
     pub nodes: u64,
     /// Interior-point iterations over every relaxation solved (machine-independent work).
     pub iterations: u64,
+    /// Conic relaxation solves (retries included).
+    pub relaxations: u64,
     /// Wall-clock seconds of the solve.
     pub solve_time_s: f64,
     /// Values in CBF variable order.
@@ -110,6 +112,7 @@ pub fn run(args: &SolveArgs, out: &mut dyn Write) -> Result<(), Box<dyn std::err
         gap: sol.gap,
         nodes: sol.stats.nodes,
         iterations: sol.stats.iterations,
+        relaxations: sol.stats.relaxations,
         solve_time_s: sol.stats.solve_time_s,
         x: in_file_order(&plain, &program, &sol.x),
     };
@@ -123,6 +126,7 @@ pub fn run(args: &SolveArgs, out: &mut dyn Write) -> Result<(), Box<dyn std::err
         writeln!(out, "gap        {}", show(report.gap))?;
         writeln!(out, "nodes      {}", report.nodes)?;
         writeln!(out, "iterations {}", report.iterations)?;
+        writeln!(out, "solves     {}", report.relaxations)?;
         writeln!(out, "time       {:.6} s", report.solve_time_s)?;
     }
     Ok(())
