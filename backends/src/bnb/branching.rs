@@ -293,9 +293,12 @@ impl Branching {
         }
     }
 
-    /// True when every integer is in a verified one-hot group (and there is one).
+    /// True when every integer is in a verified one-hot group (and there is one) whose faces
+    /// switch known rows (the Big-M form, where a point can be repaired face by face).
     pub fn all_grouped(&self) -> bool {
-        !self.groups.is_empty() && self.in_group.iter().all(|&g| g)
+        !self.groups.is_empty()
+            && self.in_group.iter().all(|&g| g)
+            && self.groups.iter().all(|g| g.faces.is_some())
     }
 
     /// True when variable branching uses pseudo-costs and strong branching.
