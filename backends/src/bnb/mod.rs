@@ -66,7 +66,9 @@
 //! [`mip_gap`]) and `tol = 10 * feas_tol * max(1, |bound|)` is the accuracy of an
 //! interior-point objective: a relaxation within it of the incumbent is treated as no better.
 //! A node's bound is the smaller of its relaxation's primal and dual objectives (and at least
-//! its parent's). The reported `bound` is the smallest of the open nodes' bounds, the closed
+//! its parent's), raised to the next value an integer point can have when the objective's
+//! values lie on a grid (`objective.rs`: integer columns, or a column an equality defines
+//! from integers, with commensurable coefficients). The reported `bound` is the smallest of the open nodes' bounds, the closed
 //! nodes' `bound + tol` and the incumbent; with the tree exhausted it is within `allowed` of
 //! the incumbent, so [`Status::Optimal`] comes with a gap that meets one of the tolerances.
 //!
@@ -113,6 +115,7 @@ mod gap;
 mod heuristic;
 mod log;
 mod node;
+mod objective;
 mod prepare;
 pub(crate) mod propagate;
 mod pseudocost;

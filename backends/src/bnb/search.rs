@@ -7,6 +7,7 @@ use super::gap::{allowed_gap, mip_gap, prunable, relaxation_tol};
 use super::heuristic::{initial_incumbent, Heuristics};
 use super::log::{LogRow, NodeLog};
 use super::node::{Node, OpenNodes};
+use super::objective::ObjectiveGrid;
 use super::prepare::{prepare, Prepared};
 use super::pseudocost::{Observation, PseudoCosts};
 use super::relaxation::{Relaxation, RelaxationProblem};
@@ -51,6 +52,9 @@ struct Tree {
     constant: f64,
     /// Pseudo-costs, updated in the order evaluations are applied.
     pseudocosts: PseudoCosts,
+    /// The grid of the objective's values at integer points, if it has one: node bounds are
+    /// rounded up to it.
+    grid: Option<ObjectiveGrid>,
 }
 
 impl Tree {
@@ -66,6 +70,15 @@ impl Tree {
             nodes: 0,
             next_id: 1,
             last_depth: 0,
+            grid: None,
+        }
+    }
+
+    /// A node's proven bound raised to the objective's grid (unchanged without one).
+    fn on_grid(&self, bound: f64, options: &SolveOptions) -> f64 {
+        match &self.grid {
+            Some(g) => g.round_up(bound, relaxation_tol(bound, self.constant, options)),
+            None => bound,
         }
     }
 
@@ -93,10 +106,10 @@ impl Tree {
         self.fathomed = self.fathomed.min(bound);
     }
 
-    fn push_children(&mut self, children: Vec<Node>, bound: f64) {
+    fn push_children(&mut self, children: Vec<Node>, bound: f64, options: &SolveOptions) {
         for mut child in children {
             // A child may carry a better bound of its own (strong branching solved it).
-            child.bound = child.bound.max(bound);
+            child.bound = self.on_grid(child.bound.max(bound), options);
             child.id = self.next_id;
             self.next_id += 1;
             self.open.push(child);
@@ -150,17 +163,18 @@ impl Tree {
                     self.unresolved = self.unresolved.min(node.bound);
                     self.unresolved_count += 1;
                 } else {
-                    self.push_children(children, node.bound);
+                    self.push_children(children, node.bound, options);
                 }
                 None
             }
             Outcome::Solved { bound, children } => {
                 // A child's region lies inside its parent's, so both bounds hold.
-                let bound = bound.max(node.bound);
+                // The objective's grid raises it further (no integer point lies below).
+                let bound = self.on_grid(bound.max(node.bound), options);
                 if children.is_empty() || self.can_prune(bound, options) {
                     self.close(bound);
                 } else {
-                    self.push_children(children, bound);
+                    self.push_children(children, bound, options);
                 }
                 None
             }
@@ -333,6 +347,7 @@ fn run<S: Relaxation>(
     );
 
     let mut tree = Tree::new(program.objective_constant, prep.rows.len());
+    tree.grid = ObjectiveGrid::detect(original);
     // The heuristics evaluate nodes only for their points and bounds: their children are
     // never queued, so they branch by the cheap rule (no strong branching).
     let heuristic_branching = branching.with_rule(BranchingRule::GroupsMostFractional);
