@@ -7,6 +7,7 @@ use super::gap::{allowed_gap, mip_gap, prunable, relaxation_tol};
 use super::heuristic::{initial_incumbent, Heuristics};
 use super::log::{LogRow, NodeLog};
 use super::node::{Node, OpenNodes};
+use super::objective::ObjectiveGrid;
 use super::prepare::{prepare, Prepared};
 use super::pseudocost::{Observation, PseudoCosts};
 use super::relaxation::{Relaxation, RelaxationProblem};
@@ -56,6 +57,9 @@ struct Tree {
     constant: f64,
     /// Pseudo-costs, updated in the order evaluations are applied.
     pseudocosts: PseudoCosts,
+    /// The grid of the objective's values at integer points, if it has one: node bounds are
+    /// rounded up to it.
+    grid: Option<ObjectiveGrid>,
 }
 
 impl Tree {
@@ -71,6 +75,15 @@ impl Tree {
             nodes: 0,
             next_id: 1,
             last_depth: 0,
+            grid: None,
+        }
+    }
+
+    /// A node's proven bound raised to the objective's grid (unchanged without one).
+    fn on_grid(&self, bound: f64, options: &SolveOptions) -> f64 {
+        match &self.grid {
+            Some(g) => g.round_up(bound, relaxation_tol(bound, self.constant, options)),
+            None => bound,
         }
     }
 
@@ -98,10 +111,10 @@ impl Tree {
         self.fathomed = self.fathomed.min(bound);
     }
 
-    fn push_children(&mut self, children: Vec<Node>, bound: f64) {
+    fn push_children(&mut self, children: Vec<Node>, bound: f64, options: &SolveOptions) {
         for mut child in children {
             // A child may carry a better bound of its own (strong branching solved it).
-            child.bound = child.bound.max(bound);
+            child.bound = self.on_grid(child.bound.max(bound), options);
             // A known relaxation is kept only while the open nodes could hold at most
             // `KNOWN_FLOATS_MAX` values of points: each open node holds one at most, and
             // one is added only below that count, so memory stays bounded whatever the tree.
@@ -162,17 +175,18 @@ impl Tree {
                     self.unresolved = self.unresolved.min(node.bound);
                     self.unresolved_count += 1;
                 } else {
-                    self.push_children(children, node.bound);
+                    self.push_children(children, node.bound, options);
                 }
                 None
             }
             Outcome::Solved { bound, children } => {
                 // A child's region lies inside its parent's, so both bounds hold.
-                let bound = bound.max(node.bound);
+                // The objective's grid raises it further (no integer point lies below).
+                let bound = self.on_grid(bound.max(node.bound), options);
                 if children.is_empty() || self.can_prune(bound, options) {
                     self.close(bound);
                 } else {
-                    self.push_children(children, bound);
+                    self.push_children(children, bound, options);
                 }
                 None
             }
@@ -358,6 +372,7 @@ fn run<S: Relaxation>(
     );
 
     let mut tree = Tree::new(program.objective_constant, prep.rows.len());
+    tree.grid = ObjectiveGrid::detect(original);
     // The heuristics evaluate nodes only for their points and bounds: their children are
     // never queued, so they branch by the cheap rule (no strong branching).
     let heuristic_branching = branching.with_rule(BranchingRule::GroupsMostFractional);
