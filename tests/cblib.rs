@@ -6,7 +6,7 @@
 //! Only the instances that solve in seconds in a test build are here; all of them, timed
 //! against SCIP and CPLEX, are `python3 benches/cblib.py` (README, "Benchmarks").
 
-use std::path::PathBuf;
+mod common;
 
 use riskcone::backends::{BranchAndBound, SolveOptions, Solver, Status};
 use riskcone::cbf::{read_cbf_with, CbfReadOptions};
@@ -35,24 +35,11 @@ const QUICK: &[&str] = &[
     "sambal",
 ];
 
-fn cblib_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("RISKCONE_CBLIB")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/cblib"));
-    if dir.join("manifest.json").is_file() {
-        return Some(dir);
-    }
-    let message = format!("{} has no manifest.json", dir.display());
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("{message}; CI requires the CBLIB instances");
-    }
-    eprintln!("note: skipping the CBLIB instances: {message}");
-    None
-}
-
 #[test]
 fn quick_cblib_instances_solve_to_their_references() {
-    let Some(dir) = cblib_dir() else { return };
+    let Some(dir) = common::cblib_dir("skipping the CBLIB instances") else {
+        return;
+    };
     let manifest: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
     let options = SolveOptions {

@@ -25,6 +25,7 @@
 //! `fuzz_mutated_programs_long` (3000 cases, other seeds) is `#[ignore]`d: run it with
 //! `cargo test --test solver_fuzz -- --ignored`.
 
+mod common;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed, TestCaseError, TestRunner};
 use riskcone::backends::{BranchAndBound, Clarabel, Enumerate, SolveOptions, Solver, Status};
@@ -34,7 +35,6 @@ use riskcone_dsl::program::{BoundRows, RowOrigin, RowTags};
 use riskcone_dsl::{Cone, ConeProgram, CscMatrix};
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::path::PathBuf;
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -66,21 +66,6 @@ struct Seed {
     reference: Option<(Status, Option<f64>)>,
 }
 
-fn cblib_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("RISKCONE_CBLIB")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/cblib"));
-    if dir.join("manifest.json").is_file() {
-        return Some(dir);
-    }
-    let message = format!("{} has no manifest.json", dir.display());
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("{message}; CI requires the CBLIB instances");
-    }
-    eprintln!("note: fuzzing random seeds only: {message}");
-    None
-}
-
 /// The small CBLIB instances the brief names (all second-order cone programs).
 const CBLIB_SEEDS: &[&str] = &[
     "pajtest_maximize",
@@ -108,7 +93,7 @@ fn status_named(name: &str) -> Option<Status> {
 }
 
 fn cblib_seeds() -> Vec<Seed> {
-    let Some(dir) = cblib_dir() else {
+    let Some(dir) = common::cblib_dir("fuzzing random seeds only") else {
         return Vec::new();
     };
     let manifest: serde_json::Value =

@@ -21,6 +21,26 @@ pub fn scene1() -> Option<Scene> {
     None
 }
 
+/// The CBLIB folder (`RISKCONE_CBLIB`, default `../shared/cblib`) when it has its
+/// `manifest.json`; `None` with a printed note (`without` says what the test does instead)
+/// when it is absent, a failure under `CI=true`, where it must be there.
+pub fn cblib_dir(without: &str) -> Option<std::path::PathBuf> {
+    let dir = std::env::var_os("RISKCONE_CBLIB")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/cblib")
+        });
+    if dir.join("manifest.json").is_file() {
+        return Some(dir);
+    }
+    let message = format!("{} has no manifest.json", dir.display());
+    if std::env::var("CI").as_deref() == Ok("true") {
+        panic!("{message}; CI requires the CBLIB instances");
+    }
+    eprintln!("note: {without}: {message}");
+    None
+}
+
 /// Run the `riskcone` binary with `args` (built only with the default `cli` feature).
 #[cfg(feature = "cli")]
 pub fn riskcone(args: &[&str]) -> std::process::Output {

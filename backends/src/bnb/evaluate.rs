@@ -932,43 +932,9 @@ impl<S: RelaxationSession> Worker<S> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::branching::BranchingRule;
-    use super::super::clarabel_relaxation::{ClarabelRelaxation, ClarabelSession};
-    use super::super::prepare::prepare;
-    use super::super::relaxation::{Relaxation, RelaxationProblem};
+    use super::super::dive::tests::with_worker;
     use super::*;
     use riskcone_dsl::{CompileOptions, Model};
-
-    /// Run `f` with a worker (reliability branching, no pseudo-costs yet) for `p`.
-    fn with_worker<R>(
-        p: &ConeProgram,
-        f: impl FnOnce(&mut Worker<ClarabelSession>, &Context<'_>) -> R,
-    ) -> R {
-        let options = SolveOptions::default();
-        let prep = prepare(p, options.int_tol).unwrap().unwrap();
-        let program = prep.program.as_ref();
-        let branching = Branching::new(program, &prep, BranchingRule::Auto);
-        let problem = RelaxationProblem {
-            program,
-            rows: &prep.rows,
-            lower: &prep.lower,
-            upper: &prep.upper,
-        };
-        let session = ClarabelRelaxation::default()
-            .setup(&problem, &options, None)
-            .unwrap();
-        let mut worker = Worker::new(session, &prep, branching.groups.len());
-        let pseudocosts = PseudoCosts::new(prep.rows.len());
-        let ctx = Context {
-            original: p,
-            program,
-            prep: &prep,
-            branching: &branching,
-            pseudocosts: &pseudocosts,
-            options: &options,
-        };
-        f(&mut worker, &ctx)
-    }
 
     #[test]
     fn strong_branching_children_are_evaluated_from_their_known_relaxations() {
