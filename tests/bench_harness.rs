@@ -97,6 +97,53 @@ fn comparison_rows_give_ratios_and_flag_differing_optima() {
 }
 
 #[test]
+fn bar_chart_draws_each_bar_to_its_height_with_its_notes() {
+    // Two categories, two series, y from 0 to 100 (ticks every 50); one bar missing. The plot
+    // area of a 760 x 460 chart with 60 px margins and a 190 px legend panel: x 60..510,
+    // y 400 (value 0) up to 60 (value 100), so a bar of 25 spans 85 px (400 - 0.25 * 340).
+    let svg = bar_chart(
+        "t",
+        "gap %",
+        &["A".to_string(), "B".to_string()],
+        &[
+            Bars {
+                label: "one".into(),
+                colour: COLOURS[0],
+                values: vec![
+                    Some((25.0, "25%\n8 nodes".into())),
+                    Some((100.0, "x".into())),
+                ],
+            },
+            Bars {
+                label: "two".into(),
+                colour: COLOURS[1],
+                values: vec![None, Some((50.0, "y".into()))],
+            },
+        ],
+        100.0,
+        50.0,
+    );
+    let bars: Vec<&str> = svg.lines().filter(|l| l.starts_with("<polygon")).collect();
+    assert_eq!(bars.len(), 3, "{svg}");
+    // Group A, series one: x from 0.1 to 0.5 of the first group (450 px / 2 groups).
+    assert!(
+        bars[0].contains("82.5,400.0 172.5,400.0 172.5,315.0 82.5,315.0"),
+        "{}",
+        bars[0]
+    );
+    for text in ["25%", "8 nodes", ">A<", ">B<", ">one<", ">two<", ">gap %<"] {
+        assert!(svg.contains(text), "missing {text}");
+    }
+    // The two lines of a note: the first above the second.
+    let y_of = |t: &str| -> f64 {
+        let line = svg.lines().find(|l| l.contains(t)).unwrap();
+        let y = line.split("y=\"").nth(1).unwrap();
+        y[..y.find('"').unwrap()].parse().unwrap()
+    };
+    assert!(y_of(">25%<") < y_of(">8 nodes<"));
+}
+
+#[test]
 fn thread_and_process_cpu_clocks_agree() {
     // The process clock is read first and last, so its interval holds the thread's: it
     // then advances at least as much (read after the thread clock, it missed the spin's
