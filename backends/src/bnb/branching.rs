@@ -295,7 +295,7 @@ impl Branching {
 
     /// True when every integer is in a verified one-hot group (and there is one) whose faces
     /// switch known rows (the Big-M form, where a point can be repaired face by face).
-    pub fn all_grouped(&self) -> bool {
+    pub fn all_in_big_m_groups(&self) -> bool {
         !self.groups.is_empty()
             && self.in_group.iter().all(|&g| g)
             && self.groups.iter().all(|g| g.faces.is_some())

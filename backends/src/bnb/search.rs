@@ -228,7 +228,7 @@ impl Tree {
 /// nodes with it against 19 and 21 without, on MTA and CVaR) and integers outside groups
 /// (sssd-strong-20-4: 245 nodes with it, 750 without).
 fn rounds_at(node: &Node, ctx: &Context<'_>) -> bool {
-    node.depth == 0 && !ctx.branching.all_grouped()
+    node.depth == 0 && !ctx.branching.all_in_big_m_groups()
 }
 
 /// Evaluate a batch of nodes, in parallel when it has more than one; results in batch order,
