@@ -6,11 +6,12 @@
 //! The public instances live in `../shared/cblib/` (override with `RISKCONE_CBLIB`); when the
 //! folder is absent the instance tests pass with a note, except under `CI=true`.
 
+mod common;
 use nalgebra::DMatrix;
 use riskcone_backends::{BranchAndBound, Clarabel, Enumerate, SolveOptions, Solver, Status};
 use riskcone_cbf::{read_cbf, read_cbf_with, to_cbf_string, CbfReadOptions};
 use riskcone_dsl::compile::reachability::propagate;
-use riskcone_dsl::program::{BoundRows, RowOrigin, RowTags, StatementInfo, StatementKind};
+use riskcone_dsl::program::BoundRows;
 use riskcone_dsl::var::{VarKind, VariableInfo};
 use riskcone_dsl::{Cone, ConeProgram, CscMatrix};
 use std::f64::consts::{E, SQRT_2};
@@ -388,6 +389,7 @@ fn a_riskcone_written_file_with_every_cone_reads_back_exactly() {
         }
     }
     let b: Vec<f64> = (0..m).map(|_| next()).collect();
+    let provenance = common::one_statement("by hand", m);
     let program = ConeProgram {
         n,
         p: CscMatrix::zeros(n, n),
@@ -412,17 +414,8 @@ fn a_riskcone_written_file_with_every_cone_reads_back_exactly() {
         integers: vec![0],
         bound_rows: vec![BoundRows::default(); n],
         groups: Vec::new(),
-        statements: vec![StatementInfo {
-            label: "by hand".into(),
-            kind: StatementKind::Constraint,
-        }],
-        rows: (0..m)
-            .map(|index| RowOrigin {
-                statement: 0,
-                index,
-                tags: RowTags::default(),
-            })
-            .collect(),
+        statements: provenance.0,
+        rows: provenance.1,
     };
     program.check().unwrap();
     let text = to_cbf_string(&program).unwrap();
@@ -503,6 +496,7 @@ fn random_program(seed: u64, alpha: f64) -> ConeProgram {
         b.push(s0 + ax);
     }
     let m = b.len();
+    let provenance = common::one_statement("random", m);
     ConeProgram {
         n,
         p: CscMatrix::zeros(n, n),
@@ -532,17 +526,8 @@ fn random_program(seed: u64, alpha: f64) -> ConeProgram {
             })
             .collect(),
         groups: Vec::new(),
-        statements: vec![StatementInfo {
-            label: "random".into(),
-            kind: StatementKind::Constraint,
-        }],
-        rows: (0..m)
-            .map(|index| RowOrigin {
-                statement: 0,
-                index,
-                tags: RowTags::default(),
-            })
-            .collect(),
+        statements: provenance.0,
+        rows: provenance.1,
     }
 }
 

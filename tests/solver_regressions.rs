@@ -1,6 +1,7 @@
 //! Regressions of issue #13's wrong answers and panics, each on a program small enough to
 //! solve by hand.
 
+mod common;
 use riskcone::backends::{BranchAndBound, Clarabel, Enumerate, SolveOptions, Solver, Status};
 use riskcone::prelude::*;
 
@@ -98,7 +99,7 @@ type HandRow = (Vec<(usize, f64)>, f64);
 
 /// A hand-built program: one cone per listed block, with its rows.
 fn program(n: usize, blocks: &[(riskcone::dsl::Cone, Vec<HandRow>)], q: Vec<f64>) -> ConeProgram {
-    use riskcone::dsl::program::{BoundRows, RowOrigin, RowTags, StatementInfo, StatementKind};
+    use riskcone::dsl::program::BoundRows;
     use riskcone::dsl::var::{VarKind, VariableInfo};
     use riskcone::dsl::CscMatrix;
     let mut triplets = Vec::new();
@@ -111,6 +112,7 @@ fn program(n: usize, blocks: &[(riskcone::dsl::Cone, Vec<HandRow>)], q: Vec<f64>
         }
     }
     let m = b.len();
+    let provenance = common::one_statement("hand", m);
     let p = ConeProgram {
         n,
         p: CscMatrix::zeros(n, n),
@@ -131,17 +133,8 @@ fn program(n: usize, blocks: &[(riskcone::dsl::Cone, Vec<HandRow>)], q: Vec<f64>
         integers: Vec::new(),
         bound_rows: vec![BoundRows::default(); n],
         groups: Vec::new(),
-        statements: vec![StatementInfo {
-            label: "hand".into(),
-            kind: StatementKind::Constraint,
-        }],
-        rows: (0..m)
-            .map(|index| RowOrigin {
-                statement: 0,
-                index,
-                tags: RowTags::default(),
-            })
-            .collect(),
+        statements: provenance.0,
+        rows: provenance.1,
     };
     p.check().unwrap();
     p

@@ -41,6 +41,30 @@ pub fn cblib_dir(without: &str) -> Option<std::path::PathBuf> {
     None
 }
 
+/// The provenance of a program written by hand: one constraint statement `label` that owns
+/// all `m` rows (the `statements` and `rows` fields of a `ConeProgram` literal).
+pub fn one_statement(
+    label: &str,
+    m: usize,
+) -> (
+    Vec<riskcone::dsl::program::StatementInfo>,
+    Vec<riskcone::dsl::program::RowOrigin>,
+) {
+    use riskcone::dsl::program::{RowOrigin, RowTags, StatementInfo, StatementKind};
+    let statements = vec![StatementInfo {
+        label: label.into(),
+        kind: StatementKind::Constraint,
+    }];
+    let rows = (0..m)
+        .map(|index| RowOrigin {
+            statement: 0,
+            index,
+            tags: RowTags::default(),
+        })
+        .collect();
+    (statements, rows)
+}
+
 /// Run the `riskcone` binary with `args` (built only with the default `cli` feature).
 #[cfg(feature = "cli")]
 pub fn riskcone(args: &[&str]) -> std::process::Output {
