@@ -116,6 +116,13 @@ fn node_settings(options: &SolveOptions) -> Result<DefaultSettings<f64>, SolverE
     // instructions (callgrind) with the same optima; none at all saves 30 % but lost the 1e-6
     // agreement with enumeration in backends/tests/bnb_vs_enumerate.rs.
     settings.iterative_refinement_max_iter = 1;
+    // That step is skipped when the first solve's residual is already below 1e-10 relative
+    // (Clarabel's default asks 1e-13, so nearly every solve refined): 5-8 % fewer
+    // instructions on scene 1's four Big-M planners (callgrind), same trees, optima within
+    // 1e-8. A decade looser (1e-9) also passed bnb_vs_enumerate but grew CBLIB's estein5_A
+    // from 839 to 971 nodes; 1e-8 changed statuses in bnb_vs_enumerate.
+    settings.iterative_refinement_reltol = 1e-10;
+    settings.iterative_refinement_abstol = 1e-11;
     Ok(settings)
 }
 
@@ -379,7 +386,12 @@ impl RelaxationSession for ClarabelSession {
     }
 
     fn retry(&mut self, lower: &[f64], upper: &[f64], attempt: usize) -> Option<NodeRelaxation> {
-        let settings = retry_settings(&self.settings).into_iter().nth(attempt)?;
+        let mut settings = retry_settings(&self.settings).into_iter().nth(attempt)?;
+        // A retry is after accuracy: Clarabel's own refinement tolerances, not the node
+        // solves' looser ones (see `node_settings`).
+        let defaults = DefaultSettings::<f64>::default();
+        settings.iterative_refinement_reltol = defaults.iterative_refinement_reltol;
+        settings.iterative_refinement_abstol = defaults.iterative_refinement_abstol;
         self.set_mask(lower, upper);
         let mask = self.mask.clone();
         let Ok((sub, _)) = self.sub_program(&mask, lower, upper) else {
