@@ -45,6 +45,10 @@
 //!   verified by a solve with every integer fixed at its rounded value; the incumbent's
 //!   objective is [`ConeProgram::objective_value`] at that point. A supplied
 //!   [`SolveOptions::initial_solution`] and a rounding of the root point are tried first.
+//! - **Root cuts** (`cuts.rs`, programs without compiler-made one-hot groups): rounds of MIR
+//!   cuts of the linear rows (aggregated with other rows and the cones' tangents), over
+//!   integer and implied-integer columns, appended as rows of every node's relaxation when
+//!   they raise the root bound by at least 2%.
 //! - **Primal heuristics** (between batches, on the main thread, at points fixed by the node
 //!   count, so the result does not depend on thread timing): dives every 50 nodes while there
 //!   is no incumbent (rounding upwards, by locks, by fractionality; then towards the
@@ -109,6 +113,7 @@
 
 mod branching;
 mod clarabel_relaxation;
+mod cuts;
 mod dive;
 mod evaluate;
 mod gap;

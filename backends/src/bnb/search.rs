@@ -2,6 +2,7 @@
 //! final status.
 
 use super::branching::{Branching, BranchingRule};
+use super::cuts::root_cuts;
 use super::evaluate::{Candidate, Context, Evaluation, Outcome, Worker};
 use super::gap::{allowed_gap, mip_gap, prunable, relaxation_tol};
 use super::heuristic::{initial_incumbent, Heuristics};
@@ -315,7 +316,16 @@ fn run<S: Relaxation>(
     start: Instant,
     deadline: Option<Instant>,
 ) -> Result<(Solution, Option<Vec<f64>>), SolverError> {
-    let prep: Prepared<'_> = match prepare(original, options.int_tol)? {
+    // Root cuts are rows of the relaxation only; candidates are checked on `original`.
+    let cut_rounds = root_cuts(relaxation, original, options, deadline)?;
+    if options.verbose && cut_rounds.cuts > 0 {
+        eprintln!(
+            "root cuts: {} MIR cuts in {} rounds, root bound {:.6} -> {:.6}",
+            cut_rounds.cuts, cut_rounds.rounds, cut_rounds.bounds.0, cut_rounds.bounds.1
+        );
+    }
+    let relaxed = cut_rounds.program.as_ref().unwrap_or(original);
+    let prep: Prepared<'_> = match prepare(relaxed, options.int_tol)? {
         Some(p) => p,
         None => {
             let stats = SolveStats {
