@@ -112,6 +112,10 @@ pub(crate) fn mir(
             continue;
         }
         let (l, u) = (lower[j], upper[j]);
+        // An empty (or NaN) box holds no point: no cut is needed from this row.
+        if !(l <= u) {
+            return None;
+        }
         let v = x[j].clamp(l, u);
         let from_lower = if l.is_finite() && u.is_finite() {
             v - l <= u - v
@@ -511,8 +515,15 @@ pub(crate) fn root_cuts<S: Relaxation>(
         let (mut lo, mut up) = (prep.col_lower.clone(), prep.col_upper.clone());
         for j in 0..p.n {
             if integer[j] && prep.integer_of[j].is_none() {
-                lo[j] = (lo[j] - options.int_tol).ceil();
-                up[j] = (up[j] + options.int_tol).floor();
+                let (l, u) = (
+                    (lo[j] - options.int_tol).ceil(),
+                    (up[j] + options.int_tol).floor(),
+                );
+                // No integral value in the box: the program is infeasible and the search
+                // will say so; the box is left as it is.
+                if l <= u {
+                    (lo[j], up[j]) = (l, u);
+                }
             }
         }
         // Rows of `base` (the appended bound rows are single entries) and the cones'
