@@ -6,7 +6,9 @@ use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, RngSeed};
 use riskcone_backends::bnb::{mip_gap, BranchingRule};
 use riskcone_backends::{BranchAndBound, Enumerate, Solution, SolveOptions, Solver, Status};
-use riskcone_dsl::{norm2, AffExpr, ConeProgram, Model, OneHotGroup, QuadExpr, Var};
+use riskcone_dsl::{
+    norm2, AffExpr, Cone, ConeProgram, CscMatrix, Model, OneHotGroup, QuadExpr, Var,
+};
 use std::time::Instant;
 
 /// A random linear form over all variables plus a constant.
@@ -158,28 +160,108 @@ fn exact() -> SolveOptions {
     }
 }
 
-/// Same status; same objective to 1e-6 relative; the B&B point feasible and integral.
+/// `p` with every constraint loosened by `eps` in the measure of
+/// [`ConeProgram::max_violation`]: each nonnegative row's side and each second-order cone's
+/// head moved out by `eps`, each equality made the two inequalities `|b - a'x| <= eps`. Every
+/// point with `max_violation < eps` is feasible for it. The integers' bound rows stay as
+/// they are: an integral value within `eps < 1` of an integral bound meets the bound exactly.
+fn loosened(p: &ConeProgram, eps: f64) -> ConeProgram {
+    let integer_bounds: Vec<usize> = p
+        .integers
+        .iter()
+        .flat_map(|&j| [p.bound_rows[j].lower, p.bound_rows[j].upper])
+        .flatten()
+        .collect();
+    let mut q = p.clone();
+    let mut equalities = Vec::new();
+    let mut start = 0;
+    for (k, cone) in p.cones.iter().enumerate() {
+        let d = cone.dim();
+        match cone {
+            Cone::Zero(_) => {
+                q.cones[k] = Cone::Nonnegative(d);
+                equalities.extend(start..start + d);
+                for r in start..start + d {
+                    q.b[r] += eps;
+                }
+            }
+            Cone::Nonnegative(_) => {
+                for r in (start..start + d).filter(|r| !integer_bounds.contains(r)) {
+                    q.b[r] += eps;
+                }
+            }
+            Cone::SecondOrder(_) => q.b[start] += eps,
+            other => panic!("the generator makes no {other:?} cone"),
+        }
+        start += d;
+    }
+    // The other side of each equality, `-a'x <= -b + eps`, as rows after the last.
+    let m = p.m();
+    let mut triplets: Vec<(usize, usize, f64)> = p.a.triplets().collect();
+    for (i, &r) in equalities.iter().enumerate() {
+        triplets.extend(
+            p.a.triplets()
+                .filter(|t| t.0 == r)
+                .map(|(_, c, v)| (m + i, c, -v)),
+        );
+        q.b.push(eps - p.b[r]);
+        q.rows.push(p.rows[r].clone());
+    }
+    q.a = CscMatrix::from_triplets(m + equalities.len(), p.n, triplets);
+    if !equalities.is_empty() {
+        q.cones.push(Cone::Nonnegative(equalities.len()));
+    }
+    q
+}
+
+/// The statuses agree (an `AlmostOptimal` reference, which could not prove its point best to
+/// full accuracy, also admits a proven `Optimal`); the B&B point is feasible to 1e-6 and
+/// integral; its objective is no worse than the reference's to 1e-6 relative (a cut or
+/// prune that removed the optimum fails here) and no better, unless the points that pass
+/// the 1e-6 check reach that far. The last happens where an assignment's continuous part is
+/// a single point at which a cone touches a face (no interior): a point `d` away along the
+/// tangent violates the cone only by `O(d^2)`, so an interior-point solve that stops at
+/// 1e-8 may return `d ~ 1e-4` and an objective `O(d)` better than the exact one. The test
+/// then bounds the objective below by the optimum of the program loosened by 1e-6, where
+/// every point that passes the check lies ([`loosened`]).
 fn agree(p: &ConeProgram, bnb: &Solution, all: &Solution) -> Result<(), TestCaseError> {
-    prop_assert_eq!(
-        bnb.status,
-        all.status,
+    let proven_by_bnb = bnb.status == Status::Optimal && all.status == Status::AlmostOptimal;
+    prop_assert!(
+        bnb.status == all.status || proven_by_bnb,
         "bnb {:?} vs enumerate {:?}",
         bnb,
         all
     );
     if bnb.status == Status::Optimal {
         let (a, b) = (bnb.objective.unwrap(), all.objective.unwrap());
-        prop_assert!(
-            (a - b).abs() <= 1e-6 * b.abs().max(1.0),
-            "objective {} vs {}",
-            a,
-            b
-        );
         prop_assert!(p.max_violation(&bnb.x) < 1e-6);
         for &j in &p.integers {
             prop_assert_eq!(bnb.x[j], bnb.x[j].round());
         }
         prop_assert!((p.objective_value(&bnb.x) - a).abs() < 1e-9 * a.abs().max(1.0));
+        // Stored minimisation: `sign * objective` is minimised.
+        let (sa, sb) = (p.objective_sign * a, p.objective_sign * b);
+        let tol = 1e-6 * b.abs().max(1.0);
+        prop_assert!(sa <= sb + tol, "objective {} vs {}", a, b);
+        if sa < sb - tol {
+            let loose = Enumerate::default()
+                .solve(&loosened(p, 1e-6), &exact())
+                .unwrap();
+            prop_assert!(
+                matches!(loose.status, Status::Optimal | Status::AlmostOptimal),
+                "loosened: {:?}",
+                loose
+            );
+            // The loosened optimum (or its least proven bound, at reduced accuracy).
+            let lo = p.objective_sign * loose.bound.or(loose.objective).unwrap();
+            prop_assert!(
+                sa >= lo - tol,
+                "objective {} vs {}, below the loosened program's {}",
+                a,
+                b,
+                p.objective_sign * lo
+            );
+        }
     }
     Ok(())
 }
@@ -190,6 +272,82 @@ fn check_case(s: &Spec) -> Result<Status, TestCaseError> {
     let bnb = BranchAndBound::new().solve(&p, &exact()).unwrap();
     agree(&p, &bnb, &all)?;
     Ok(all.status)
+}
+
+/// A saved case of the property test (seed 2e64..., before shrinking) that root cuts exposed.
+/// By hand: of its 128 assignments only `z2 = z3 = 1` (the rest 0) and `z0 = z2 = z3 = 1`
+/// are feasible. In the first, the second cone reads `||(-4, x0 - 1)|| <= 4`, so `x0 = 1`
+/// exactly, and the objective `(2 - x0)^2 + (x0 - 1)^2` is 1 (the other rows hold there:
+/// `x0 >= 1/2`, `x0 <= 4/3`, `|-2 x0 - 2| <= 2 x0 + 11`). In the second the rows give
+/// `x0 <= 1` and the objective `(4 - x0)^2 + (x0 - 2)^2 >= 10`. The optimum is 1. A point
+/// of the first assignment that violates the cone by at most `eps = 1e-6` has
+/// `(x0 - 1)^2 <= 8 eps + eps^2`, so its objective is at least `(1 - d)^2 + d^2` with
+/// `d = sqrt(8 eps + eps^2)`, about 0.99436: the 1e-6 check admits objectives that far
+/// below the optimum, and one in `[0.99436, 1]` is as right as the tolerance can say.
+fn tangent_cone_case() -> Spec {
+    let f = |coefs: [i8; 8], constant| Form {
+        coefs: coefs.to_vec(),
+        constant,
+    };
+    Spec {
+        continuous: 1,
+        binaries: 6,
+        integers: vec![(0, 1)],
+        rows: vec![
+            (f([0, 0, 1, 0, -3, 0, 0, 3], 5), 0),
+            (f([0, 0, 0, -2, 3, 2, -2, 0], -4), 0),
+            (f([-3, 0, 0, 0, -3, -3, 0, 1], 9), 0),
+            (f([-3, -1, -2, 0, 1, 0, 0, -2], 6), 1),
+        ],
+        cones: vec![
+            (
+                f([2, 0, -3, 0, 3, 0, 0, 0], 8),
+                vec![f([-2, 0, 0, -2, 0, 0, 2, 0], 0)],
+            ),
+            (
+                f([0, 1, 0, 3, 0, 0, 2, 0], 1),
+                vec![
+                    f([0, 0, -2, 1, -2, 0, -3, -1], -3),
+                    f([1, -2, 2, -3, 0, -2, -3, -3], 2),
+                ],
+            ),
+        ],
+        linear: vec![0, 0, 1, 1, -1, 0, 2, 0],
+        squares: vec![
+            f([-1, 2, 3, 0, 0, -1, 0, 1], 2),
+            f([1, -1, 0, -2, 2, -3, 0, 0], -1),
+        ],
+        maximize: false,
+    }
+}
+
+#[test]
+fn a_cone_touching_its_face_bounds_the_objective_by_the_tolerance_only() {
+    let p = build(&tangent_cone_case());
+    let eps: f64 = 1e-6;
+    let d = (8.0 * eps + eps * eps).sqrt();
+    let floor = (1.0 - d).powi(2) + d * d;
+    let bnb = BranchAndBound::new().solve(&p, &exact()).unwrap();
+    assert_eq!(bnb.status, Status::Optimal);
+    let a = bnb.objective.unwrap();
+    // The hand optimum's assignment, a point the check accepts, no worse than the optimum
+    // (nothing valid was cut off) and no better than the check allows; the bound is valid.
+    let ints: Vec<f64> = (1..8).map(|j| bnb.x[j]).collect();
+    assert_eq!(ints, [0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0]);
+    assert!(p.max_violation(&bnb.x) < eps);
+    assert!(
+        a <= 1.0 + 1e-6 && a >= floor - 1e-9,
+        "{a} outside [{floor}, 1]"
+    );
+    assert!(bnb.bound.unwrap() <= 1.0 + 1e-6);
+    // The loosened program's optimum (enumeration) is the closed form's, to its accuracy.
+    let loose = Enumerate::default()
+        .solve(&loosened(&p, eps), &exact())
+        .unwrap();
+    let lo = loose.objective.unwrap();
+    assert!((lo - floor).abs() < 1e-6, "{lo} vs {floor}");
+    let all = Enumerate::default().solve(&p, &exact()).unwrap();
+    agree(&p, &bnb, &all).unwrap();
 }
 
 fn config(cases: u32, seed: u64) -> Config {

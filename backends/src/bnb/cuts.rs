@@ -765,4 +765,85 @@ mod tests {
         }
         assert!(found > 10, "only {found} cuts");
     }
+
+    /// A random small MISOCP: continuous `x` in `[-4, 4]`, binaries, integers in `0..=3`,
+    /// rows `a'v + c / 2 <= 3 / 2` (or `>= -3 / 2`, or `<= 9 / 2`), a cone
+    /// `||(a'v + c, a'v + c)|| <= a'v + c + 8`, and a
+    /// linear objective plus squares; coefficients in `-3..=3`.
+    fn random_program(
+        (continuous, binaries, integers): (usize, usize, usize),
+        numbers: &[i8],
+    ) -> ConeProgram {
+        let mut numbers = numbers.iter().cycle().map(|&v| f64::from(v));
+        let mut m = Model::new();
+        let mut vars = Vec::new();
+        for i in 0..continuous {
+            vars.push(m.add_bounded(&format!("x{i}"), -4.0, 4.0).unwrap());
+        }
+        for i in 0..binaries {
+            vars.push(m.add_binary(&format!("z{i}")).unwrap());
+        }
+        for i in 0..integers {
+            vars.push(m.add_integer(&format!("k{i}"), 0.0, 3.0).unwrap());
+        }
+        let mut form = |scale: f64| {
+            let mut e = riskcone_dsl::AffExpr::from(scale * numbers.next().unwrap_or(0.0));
+            for v in &vars {
+                // About half the coefficients are zero.
+                let c = numbers.next().unwrap_or(0.0);
+                if c.abs() >= 2.0 {
+                    e += (c - c.signum()) * *v;
+                }
+            }
+            e
+        };
+        for r in 0..4 {
+            let e = form(0.5);
+            let c = match r {
+                0 => e.leq(1.5),
+                1 => e.geq(-1.5),
+                _ => e.leq(4.5),
+            };
+            m.add(c).unwrap();
+        }
+        let (x1, x2, t) = (form(1.0), form(1.0), form(1.0) + 8.0);
+        m.add(riskcone_dsl::norm2(vec![x1, x2]).leq(t)).unwrap();
+        let (lin, sq) = (form(0.0), form(1.0));
+        m.minimize(riskcone_dsl::QuadExpr::from(lin) + sq.square());
+        m.compile().unwrap()
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::test_runner::Config {
+            cases: 1500,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_c075),
+            failure_persistence: None,
+            ..Default::default()
+        })]
+        /// Root cuts cut off no integer point of the program: enumeration (which never sees
+        /// the cuts' derivation) finds the same optimum with and without the cut rows, and
+        /// its optimal point satisfies every cut.
+        #[test]
+        fn root_cuts_keep_the_enumerated_optimum(
+            sizes in (1usize..=2, 1usize..=5, 0usize..=2),
+            numbers in proptest::collection::vec(-3i8..=3, 40..=80),
+        ) {
+            let p = random_program(sizes, &numbers);
+            let o = SolveOptions { rel_gap: 1e-9, abs_gap: 1e-9, ..SolveOptions::default() };
+            let rounds = root_cuts(&ClarabelRelaxation::default(), &p, &o, None).unwrap();
+            let Some(cut) = rounds.program else { return Ok(()) };
+            let all = crate::Enumerate::default().solve(&p, &o).unwrap();
+            let with_cuts = crate::Enumerate::default().solve(&cut, &o).unwrap();
+            proptest::prop_assert_eq!(all.status, with_cuts.status);
+            if let (Some(a), Some(b)) = (all.objective, with_cuts.objective) {
+                proptest::prop_assert!((a - b).abs() <= 1e-6 * a.abs().max(1.0), "{} vs {}", a, b);
+                // The cut rows alone (integer and implied-integer columns) at the point.
+                let rows = cut.a.rows();
+                for (row, &rhs) in rows.iter().zip(&cut.b).skip(p.m()) {
+                    let act: f64 = row.iter().map(|&(j, v)| v * all.x[j]).sum();
+                    proptest::prop_assert!(act <= rhs + 1e-7, "cut {:?} <= {} at {:?}", row, rhs, all.x);
+                }
+            }
+        }
+    }
 }
