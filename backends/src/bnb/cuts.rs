@@ -21,10 +21,11 @@
 //! its right-hand side is moved outwards by [`PAD`] of its magnitudes (floating point).
 //! Only cuts over integer columns (and continuous columns that an equality makes integral,
 //! `implied_integers`) are kept, at most as long as the longest row; rows may be aggregated
-//! with other rows and the cones' tangents first to remove continuous columns
-//! (`aggregated_mir`). The rounds run only on programs without compiler-made one-hot groups
-//! (the planners solve in a few nodes without them) and the cuts are kept only when they raise
-//! the root bound by [`MIN_TOTAL_GAIN`].
+//! with other rows and the cones' tangents first to remove continuous columns and general
+//! integers that equalities define (`aggregated_mir`, `eliminable`). The rounds run only on
+//! programs without compiler-made one-hot groups (the planners solve in a few nodes without
+//! them); the cuts are kept only when they raise the root bound by [`MIN_TOTAL_GAIN`], and
+//! then only those that bind at the last root point.
 //! Cuts are rows of the relaxation only: candidates are still checked on the user's program.
 
 use super::prepare::prepare;
@@ -337,12 +338,45 @@ fn merge(mut entries: Vec<(usize, f64)>) -> Vec<(usize, f64)> {
     out
 }
 
-/// At most this many rows are added to a starting row to remove its continuous columns.
-const MAX_AGGREGATIONS: usize = 4;
+/// At most this many rows are added to a starting row to remove its continuous columns:
+/// tls4's demand rows have four product columns, each removed with a cone's tangent, which
+/// brings in four squared counts, each removed with the equality that defines it (and the
+/// squared multiplicities after them).
+const MAX_AGGREGATIONS: usize = 12;
+
+/// A cut binds at a point when its slack there is at most this share of `max(1, |rhs|)`.
+const BINDING_TOL: f64 = 1e-4;
+
+/// The columns an aggregation may remove: the continuous ones (implied integers too: their
+/// defining equality replaces them by the integers they are made of), and the general
+/// integers of an equality with other columns (tls4's squared multiplicities,
+/// `M = 1 + 3 z_1 + 8 z_2 + ...`, declared in 1..=100, whose bound shift loses nearly everything,
+/// where the binaries' `[0, 1]` boxes lose little). Any column may be removed without harm
+/// to validity: the aggregated row is a nonnegative combination of valid rows either way; the
+/// choice only decides which MIR inequalities are tried.
+fn eliminable(program: &ConeProgram, declared: &[bool], lower: &[f64], upper: &[f64]) -> Vec<bool> {
+    let mut in_equality = vec![false; program.n];
+    let rows = program.a.rows();
+    let mut start = 0;
+    for cone in &program.cones {
+        let d = cone.dim();
+        if matches!(cone, Cone::Zero(_)) {
+            for row in rows.iter().skip(start).take(d).filter(|r| r.len() >= 2) {
+                for &(j, _) in row {
+                    in_equality[j] = true;
+                }
+            }
+        }
+        start += d;
+    }
+    (0..program.n)
+        .map(|j| !declared[j] || (in_equality[j] && upper[j] - lower[j] > 1.5))
+        .collect()
+}
 
 /// The best MIR cut from `rows[start]` and its aggregations (SCIP's c-MIR heuristic): while
-/// the row has a continuous column strictly inside its bounds at the point (where the bound
-/// shift loses the most), another row with that column (the tightest at the point among
+/// the row has a column to `eliminate` ([`eliminable`]) strictly inside its bounds at the
+/// point (where the bound shift loses the most), another row with that column (the tightest at the point among
 /// those whose nonnegative multiple cancels it) is added to remove it, and MIR is tried on
 /// every row so obtained. A nonnegative combination of valid rows is valid.
 #[allow(clippy::too_many_arguments)]
@@ -355,15 +389,16 @@ fn aggregated_mir(
     upper: &[f64],
     x: &[f64],
     slack: &[f64],
+    eliminate: &[bool],
 ) -> Option<Cut> {
     let (mut row, mut beta) = rows[start].clone();
     let mut used = vec![start];
     let mut best = mir(&row, beta, integer, lower, upper, x);
     for _ in 0..MAX_AGGREGATIONS {
-        // The continuous column farthest from its bounds.
+        // The removable column farthest from its bounds.
         let pick = row
             .iter()
-            .filter(|(j, _)| !integer[*j])
+            .filter(|(j, _)| eliminate[*j])
             .map(|&(j, a)| {
                 let dist = (x[j] - lower[j]).min(upper[j] - x[j]);
                 (j, a, if dist.is_nan() { f64::INFINITY } else { dist })
@@ -464,6 +499,8 @@ pub(crate) fn root_cuts<S: Relaxation>(
     let mut current: Option<ConeProgram> = None;
     let mut last_bound = f64::NEG_INFINITY;
     let mut appended = 0;
+    let mut all_cuts: Vec<Cut> = Vec::new();
+    let mut accepted: Option<(Vec<Cut>, Vec<f64>)> = None;
     // Each round measures the program with the cuts so far (accepted when they raised the
     // bound enough), then separates at its point; the last one only measures.
     for round in 0..=ROUNDS {
@@ -496,6 +533,7 @@ pub(crate) fn root_cuts<S: Relaxation>(
             out.cuts = appended;
             out.rounds = round;
             out.bounds.1 = bound;
+            accepted = Some((all_cuts.clone(), session.x()[..p.n].to_vec()));
         }
         last_bound = bound;
         if round == ROUNDS || appended >= budget {
@@ -509,8 +547,8 @@ pub(crate) fn root_cuts<S: Relaxation>(
         if !fractional {
             break;
         }
-        let integer: Vec<bool> = prep.integer_of.iter().map(Option::is_some).collect();
-        let integer = implied_integers(base, &integer);
+        let declared: Vec<bool> = prep.integer_of.iter().map(Option::is_some).collect();
+        let integer = implied_integers(base, &declared);
         // Implied integers take integral values: their root box may be rounded inwards.
         let (mut lo, mut up) = (prep.col_lower.clone(), prep.col_upper.clone());
         for j in 0..p.n {
@@ -544,9 +582,14 @@ pub(crate) fn root_cuts<S: Relaxation>(
             .iter()
             .map(|(row, beta)| beta - row.iter().map(|&(j, a)| a * x[j]).sum::<f64>())
             .collect();
+        let eliminate = eliminable(base, &declared, &lo, &up);
         let mut cuts: Vec<Cut> = (0..linear)
             .filter(|&q| rows[q].0.iter().any(|e| integer[e.0]))
-            .filter_map(|q| aggregated_mir(q, &rows, &by_column, &integer, &lo, &up, &x, &slack))
+            .filter_map(|q| {
+                aggregated_mir(
+                    q, &rows, &by_column, &integer, &lo, &up, &x, &slack, &eliminate,
+                )
+            })
             .filter(|c| c.coefs.len() <= longest)
             // Cuts over continuous columns (Big-M rows) cost more per node than they save:
             // on CBLIB's clay instances they doubled the time per node for no fewer nodes,
@@ -570,6 +613,23 @@ pub(crate) fn root_cuts<S: Relaxation>(
         cuts.truncate(CUTS_PER_ROUND.min(budget - appended));
         appended += cuts.len();
         current = Some(append_cuts(base, &cuts));
+        all_cuts.extend(cuts);
+    }
+    // Cuts the last accepted round's point leaves slack are dropped: on a convex relaxation
+    // that point stays optimal without them, so the root bound is the same, and each node
+    // solves a smaller system (tls4: 37 of 126 cuts bind; with all 126 the search made 7,025
+    // nodes in 60 s and did not finish, with the 37 it finished in 12,552 nodes and 32 s).
+    if let (Some(_), Some((list, x))) = (&out.program, &accepted) {
+        let binding: Vec<Cut> = list
+            .iter()
+            .filter(|c| {
+                let activity: f64 = c.coefs.iter().map(|&(j, a)| a * x[j]).sum();
+                activity >= c.rhs - BINDING_TOL * c.rhs.abs().max(1.0)
+            })
+            .cloned()
+            .collect();
+        out.cuts = binding.len();
+        out.program = Some(append_cuts(program, &binding));
     }
     // Every node pays for the cut rows: they are kept only when they moved the root bound
     // visibly.
@@ -767,9 +827,9 @@ mod tests {
     }
 
     /// A random small MISOCP: continuous `x` in `[-4, 4]`, binaries, integers in `0..=3`,
-    /// rows `a'v + c / 2 <= 3 / 2` (or `>= -3 / 2`, or `<= 9 / 2`), a cone
-    /// `||(a'v + c, a'v + c)|| <= a'v + c + 8`, and a
-    /// linear objective plus squares; coefficients in `-3..=3`.
+    /// an implied integer defined from them by an equality; rows `a'v + c / 2 <= 3 / 2` (or
+    /// `>= -3 / 2`, or `<= 9 / 2`) and a cone `||(a'v + c, a'v + c)|| <= a'v + c + 8` over
+    /// all of them (`v`), and a linear objective plus a square; coefficients in `-2..=2`.
     fn random_program(
         (continuous, binaries, integers): (usize, usize, usize),
         numbers: &[i8],
@@ -786,6 +846,16 @@ mod tests {
         for i in 0..integers {
             vars.push(m.add_integer(&format!("k{i}"), 0.0, 3.0).unwrap());
         }
+        // `v = 1 + sum |c_k| y_k` over the integers `y`: continuous, integral through the
+        // equality (as tls4's squared counts), so cuts may treat it as an integer and
+        // aggregations may remove it or the integers it is made of.
+        let v = m.add_bounded("v", -60.0, 60.0).unwrap();
+        let mut definition = riskcone_dsl::AffExpr::from(v);
+        for y in &vars[continuous..] {
+            definition += -numbers.next().unwrap_or(0.0).abs() * *y;
+        }
+        m.add(definition.eq_to(1.0)).unwrap();
+        vars.push(v);
         let mut form = |scale: f64| {
             let mut e = riskcone_dsl::AffExpr::from(scale * numbers.next().unwrap_or(0.0));
             for v in &vars {
