@@ -350,6 +350,54 @@ fn a_cone_touching_its_face_bounds_the_objective_by_the_tolerance_only() {
     agree(&p, &bnb, &all).unwrap();
 }
 
+/// What the property test shrank a root-cuts failure to (found without cuts as well): `x0`
+/// continuous, `z0, z1` binary, two idle integers; `-x0 - 3/2 <= 0` and
+/// `||(2 x0 - 1, x0 - 3)|| <= 3 - 2 x0`. By hand the cone says `(x0 + 1)^2 <= 0`, so
+/// `x0 = -1`, and the objective `(x0 + z0 - 1)^2` is 1 at `z0 = 1` (4 at `z0 = 0`): the
+/// optimum is 1. The relaxation has no interior, so Clarabel may stop short of full
+/// accuracy: enumeration says `AlmostOptimal`. A point `x0 = -1 + d` violates the cone by
+/// `sqrt(A^2 + d^2) - A` with `A = 5 - 2 d`, at most `eps` when
+/// `d <= -2 eps + sqrt(5 eps^2 + 10 eps)`, where the objective is `(1 - d)^2`.
+#[test]
+fn a_cone_without_interior_is_optimal_within_the_tolerance() {
+    let f = |coefs: [i8; 5], constant| Form {
+        coefs: coefs.to_vec(),
+        constant,
+    };
+    let s = Spec {
+        continuous: 1,
+        binaries: 2,
+        integers: vec![(0, 2), (0, 3)],
+        rows: vec![(f([-1, 0, 0, 0, 0], -3), 0)],
+        cones: vec![(
+            f([-2, 0, 0, 0, 0], 3),
+            vec![f([2, 0, 0, 0, 0], -1), f([1, 0, 0, 0, 0], -3)],
+        )],
+        linear: vec![0; 5],
+        squares: vec![f([1, 1, 0, 0, 0], -1), f([0; 5], 0)],
+        maximize: false,
+    };
+    let p = build(&s);
+    let eps: f64 = 1e-6;
+    let d = -2.0 * eps + (5.0 * eps * eps + 10.0 * eps).sqrt();
+    let floor = (1.0 - d).powi(2);
+    let bnb = BranchAndBound::new().solve(&p, &exact()).unwrap();
+    assert!(matches!(
+        bnb.status,
+        Status::Optimal | Status::AlmostOptimal
+    ));
+    let a = bnb.objective.unwrap();
+    assert_eq!(bnb.x[1], 1.0);
+    assert!(p.max_violation(&bnb.x) < eps);
+    assert!(
+        a <= 1.0 + 1e-6 && a >= floor - 1e-9,
+        "{a} outside [{floor}, 1]"
+    );
+    assert!(bnb.bound.unwrap() <= 1.0 + 1e-6);
+    let all = Enumerate::default().solve(&p, &exact()).unwrap();
+    agree(&p, &bnb, &all).unwrap();
+}
+
 fn config(cases: u32, seed: u64) -> Config {
     Config {
         cases,

@@ -48,7 +48,7 @@
 //! - **Root cuts** (`cuts.rs`, programs without compiler-made one-hot groups): rounds of MIR
 //!   cuts of the linear rows (aggregated with other rows and the cones' tangents), over
 //!   integer and implied-integer columns, appended as rows of every node's relaxation when
-//!   they raise the root bound by at least 2%.
+//!   they raise the root bound by at least 2% (those that bind at the last root point).
 //! - **Primal heuristics** (between batches, on the main thread, at points fixed by the node
 //!   count, so the result does not depend on thread timing): dives every 50 nodes while there
 //!   is no incumbent (rounding upwards, by locks, by fractionality; then towards the
