@@ -220,17 +220,14 @@ fn read(text: &str) -> ConeProgram {
     .unwrap()
 }
 
-/// Open (found by tests/solver_fuzz.rs, not fixed yet): Pajarito's `pajtest_maximize` with
-/// column 1 scaled by 1e-12, `x1 = 1e12 y1`. By hand the optimum stays -9: `3 x0 = 1e-12 y1`,
-/// `x2 >= x0^2` from the cone, `x2 <= 9`, so `x0 = 3`, `y1 = 9e12`, objective
-/// `-1e-12 y1 = -9`. Branch and bound reports `optimal` -4.4e-8 with bound -1.3e-7 after one
-/// node: it takes the node relaxation's `Solved` objective as a proven bound (evaluate.rs,
-/// `RelaxStatus::Solved`), and on this scaling Clarabel's session stops at `y1 = 4e4`. The
-/// Clarabel backend alone finds -9. (Capping the claim by the certified dual bound when that
-/// lies more than 1e-3 below fixes this case but turns sound exponential-cone solves into
-/// `numerical_error`, whose certified bounds are that loose.)
+/// Found by tests/solver_fuzz.rs: Pajarito's `pajtest_maximize` with column 1 scaled by
+/// 1e-12, `x1 = 1e12 y1`. By hand the optimum stays -9: `3 x0 = 1e-12 y1`, `x2 >= x0^2` from
+/// the cone, `x2 <= 9`, so `x0 = 3`, `y1 = 9e12`, objective `-1e-12 y1 = -9`. Branch and bound
+/// reported `optimal` -4.4e-8 with bound -1.3e-7 after one node: Clarabel called the node
+/// relaxation `Solved` at `y1 = 4e4` (its dual residual in that column is tiny whatever the
+/// multipliers), and that objective was taken as a bound. Now the relaxation solves the column
+/// in units where its entries are near 1 (backends/src/scaling.rs).
 #[test]
-#[ignore = "open: a Solved node relaxation's objective is trusted as a bound"]
 fn a_column_scaled_by_1e_minus_12_keeps_its_optimum() {
     let p = read(
         "VER\n3\nOBJSENSE\nMIN\nVAR\n3 1\nF 3\nINT\n1\n0\nCON\n7 3\nL= 1\nL+ 3\nQ 3\n\
@@ -298,13 +295,14 @@ fn a_far_bound_row_does_not_make_a_feasible_program_infeasible() {
     }
 }
 
-/// Open (found by tests/solver_fuzz.rs, not fixed yet): Pajarito's `pajtest_soc_unbounded`
-/// with column 2 scaled by 1e-9. Scaling a column changes nothing but the units, so the
-/// program stays unbounded (CBLIB's reference); branch and bound reports `optimal` 2.3e-8
-/// after a node relaxation Clarabel calls `Solved` (the same trust as above). An unbounded
-/// program has no finite lower bound, so no certified bound could catch this one.
+/// Found by tests/solver_fuzz.rs: Pajarito's `pajtest_soc_unbounded` with column 2 scaled by
+/// 1e-9. Scaling a column changes nothing but the units, so the program stays unbounded
+/// (CBLIB's reference); branch and bound reported `optimal` 2.3e-8 after a node relaxation
+/// Clarabel called `Solved` (the same trust as above; an unbounded program has no finite
+/// lower bound, so no certified bound could catch it). With the column solved in units near 1
+/// Clarabel finds the ray; its entry in column 2 is 1e9 times the integer ones, which is why
+/// the ray is checked in those units too.
 #[test]
-#[ignore = "open: a Solved claim without a finite certified bound is trusted"]
 fn a_column_scaled_by_1e_minus_9_stays_unbounded() {
     let p = read(
         "VER\n3\nOBJSENSE\nMIN\nVAR\n4 1\nF 4\nINT\n2\n0\n1\nCON\n8 3\nL= 1\nL+ 4\nQ 3\n\
@@ -315,10 +313,15 @@ fn a_column_scaled_by_1e_minus_9_stays_unbounded() {
     let sol = BranchAndBound::new()
         .solve(&p, &SolveOptions::default())
         .unwrap();
-    assert!(
-        !matches!(sol.status, Status::Optimal | Status::Infeasible),
-        "{:?} {:?}",
-        sol.status,
-        sol.objective
-    );
+    assert_eq!(sol.status, Status::Unbounded, "{:?}", sol.objective);
+    // A ray by hand: the rows on d are 3 d0 - d1 - 1e-9 d2 = 0, -d0 >= 0, 2 d1 - d3 >= 0,
+    // d1 >= 0 and (d3, -d3, 2 d0) in the cone, so d0 = 0, d3 >= 0, d2 = -1e9 d1 and the
+    // objective 1e-9 d2 = -d1 < 0 needs d1 > 0 (an integer entry, so integral).
+    let d = &sol.ray;
+    if !d.is_empty() {
+        assert_eq!(d[0], 0.0);
+        assert!(d[1] >= 1.0 && d[1].fract() == 0.0, "{d:?}");
+        assert!((d[2] + 1e9 * d[1]).abs() <= 1e-6 * d[2].abs(), "{d:?}");
+        assert!(d[3] >= 0.0 && 2.0 * d[1] - d[3] >= -1e-6 * d[1], "{d:?}");
+    }
 }

@@ -15,6 +15,7 @@ pub mod clarabel_backend;
 pub mod enumerate;
 pub mod error;
 pub mod reused_bounds;
+mod scaling;
 pub mod solution;
 pub mod solver;
 

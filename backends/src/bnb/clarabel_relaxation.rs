@@ -7,6 +7,10 @@
 //! [`retry_settings`](crate::clarabel_backend::retry_settings) (tighter tolerances; no
 //! equilibration; shorter steps and more iterations; stronger regularisation).
 //!
+//! Continuous columns of extreme magnitude are scaled first ([`scaling`](crate::scaling):
+//! `x_j = s_j y_j` with `s_j` a power of two), and points and rays are mapped back before the
+//! session reports them, so that the rest of branch and bound sees the program's own units.
+//!
 //! A bound row whose bound is infinite is left out: the session keeps one solver per set of
 //! rows in use (the integers' finite sides), at most [`KEPT_SOLVERS`] of them, most recently
 //! used first. Branching only ever makes bounds finite, so a program whose integers are all
@@ -19,6 +23,7 @@ use crate::clarabel_backend::{
     clarabel_settings, retry_settings, to_clarabel_cones, to_clarabel_csc,
 };
 use crate::error::SolverError;
+use crate::scaling::{column_scales, scaled_program, unscale};
 use crate::solver::SolveOptions;
 use clarabel::algebra::CscMatrix as ClCsc;
 use clarabel::solver::{
@@ -80,8 +85,10 @@ struct MaskSolver {
 pub struct ClarabelSession {
     p: ClCsc<f64>,
     q: Vec<f64>,
-    /// The program's rows as CSC triplets by column, for building sub-programs.
+    /// The program, its columns scaled by `scales`, for building sub-programs.
     program: ConeProgram,
+    /// Column `j` of `program` is the user's column `j` times `scales[j]` (`None`: all 1).
+    scales: Option<Vec<f64>>,
     rows: Vec<IntegerBoundRows>,
     root_lower: Vec<f64>,
     root_upper: Vec<f64>,
@@ -179,15 +186,29 @@ impl Relaxation for ClarabelRelaxation {
         options: &SolveOptions,
         deadline: Option<Instant>,
     ) -> Result<ClarabelSession, SolverError> {
-        let program = problem.program;
         let mut settings = node_settings(options)?;
         if let Some(tune) = self.tune {
             tune(&mut settings);
         }
+        // Integer columns keep their units: their bound rows are written in them.
+        let mut integer = vec![false; problem.program.n];
+        for r in problem.rows {
+            integer[r.column] = true;
+        }
+        for &j in &problem.program.integers {
+            if let Some(v) = integer.get_mut(j) {
+                *v = true;
+            }
+        }
+        let scales = column_scales(problem.program, &integer);
+        let program = match &scales {
+            Some(s) => scaled_program(problem.program, s),
+            None => problem.program.clone(),
+        };
         let mut session = ClarabelSession {
             p: to_clarabel_csc(&program.p),
             q: program.q.clone(),
-            program: program.clone(),
+            scales,
             rows: problem.rows.to_vec(),
             root_lower: problem.lower.to_vec(),
             root_upper: problem.upper.to_vec(),
@@ -200,6 +221,7 @@ impl Relaxation for ClarabelRelaxation {
             mask: vec![true; 2 * problem.rows.len()],
             x: vec![0.0; program.n],
             z: vec![0.0; program.m()],
+            program,
         };
         // The root's solver, set up now so that setup errors surface here.
         let (lo, up) = (session.root_lower.clone(), session.root_upper.clone());
@@ -351,10 +373,14 @@ impl ClarabelSession {
         s.solver.update_b(&update).map_err(backend_error)
     }
 
-    /// Copy the point and the (expanded) dual point of a finished solver.
+    /// Copy the point (in the user's units) and the (expanded) dual point of a finished
+    /// solver; column scaling leaves the dual point as it is.
     fn keep_result(&mut self, solver: &DefaultSolver<f64>, full_row: &[usize]) {
         self.x.clear();
         self.x.extend_from_slice(&solver.solution.x);
+        if let Some(s) = &self.scales {
+            unscale(&mut self.x, s);
+        }
         self.z.iter_mut().for_each(|v| *v = 0.0);
         for (i, &r) in full_row.iter().enumerate() {
             self.z[r] = solver.solution.z[i];

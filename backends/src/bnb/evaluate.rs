@@ -30,6 +30,7 @@ use super::relaxation::{NodeRelaxation, RelaxStatus, RelaxationSession};
 use crate::certificate::{
     certifies_infeasible, dual_bound, point_violation, repair_ray, VariableBox, FEASIBILITY_TOL,
 };
+use crate::scaling::repair_ray_in_units;
 use crate::solver::SolveOptions;
 use riskcone_dsl::ConeProgram;
 
@@ -352,15 +353,19 @@ impl<S: RelaxationSession> Worker<S> {
             }
             RelaxStatus::Unbounded => {
                 let d = self.session.x().to_vec();
-                with_box(self, &mut |_, b| match repair_ray(
-                    ctx.original,
-                    &d,
-                    &ctx.original.integers,
-                    b,
-                    ctx.options,
-                ) {
-                    Some(ray) => Relaxed::Ray(ray),
-                    None => Relaxed::Failed,
+                let integers = &ctx.original.integers;
+                with_box(self, &mut |_, b| {
+                    // In the user's units first; then in the units the relaxation was solved
+                    // in, where a column in tiny units does not swamp the integer entries.
+                    let ray =
+                        repair_ray(ctx.original, &d, integers, b, ctx.options).or_else(|| {
+                            let s = ctx.prep.scales.as_deref()?;
+                            repair_ray_in_units(ctx.original, &d, integers, b, ctx.options, s)
+                        });
+                    match ray {
+                        Some(ray) => Relaxed::Ray(ray),
+                        None => Relaxed::Failed,
+                    }
                 })
             }
             RelaxStatus::TimeLimit => Relaxed::TimeLimit,

@@ -20,6 +20,7 @@ use super::propagate::{pair_bounds, Propagator};
 use super::relaxation::IntegerBoundRows;
 use super::structure::detect_groups;
 use crate::error::SolverError;
+use crate::scaling::column_scales;
 use riskcone_dsl::{Cone, ConeProgram, RowOrigin, RowTags, StatementInfo, StatementKind};
 use std::borrow::Cow;
 
@@ -49,6 +50,10 @@ pub(crate) struct Prepared<'a> {
     pub bound_row: Vec<bool>,
     /// Bound propagation over the other linear rows.
     pub propagator: Propagator,
+    /// The factors of the continuous columns in extreme units
+    /// ([`column_scales`](crate::scaling::column_scales) of `program`; `None`: none), under
+    /// which the Clarabel relaxation solves and rays are checked.
+    pub scales: Option<Vec<f64>>,
 }
 
 /// Which side of a variable a bound row holds.
@@ -229,7 +234,9 @@ pub(crate) fn prepare<'a>(
             program = Cow::Owned(scratch);
         }
     }
+    let scales = column_scales(program.as_ref(), &integer);
     Ok(Some(Prepared {
+        scales,
         program,
         rows,
         lower,
