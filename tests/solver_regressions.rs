@@ -325,3 +325,93 @@ fn a_column_scaled_by_1e_minus_9_stays_unbounded() {
         assert!(d[3] >= 0.0 && 2.0 * d[1] - d[3] >= -1e-6 * d[1], "{d:?}");
     }
 }
+
+/// Found by tests/solver_fuzz.rs (the long run's one failure): a random program with the
+/// coefficient 1e15 on the integer `x2` in a row, `1e15 x2 - x3 + 2.5 >= 0`. By hand: maximise
+/// `3 x0 - 0.1 x1 + 2 x3 - 4 (x2 - x3)^2` with `x0 <= 4`, `x1 >= -40` and `x3 <= 1` among the
+/// rows, so 18 is an upper bound, and `x = (4, -40, 1, 1)` attains it (checked row by row
+/// below). Branch and bound reported `optimal` 17.96 with bound 17.96: with both integers at 1
+/// Clarabel called a relaxation `Solved` at 17.95, a feasible point whose dual point leaves a
+/// residual of 1e-2 (its tolerances are relative to the 1e15 entry). On a program whose
+/// entries span more than 1e8 a `Solved` claim now counts only as far as the certified bound
+/// of its dual point confirms it.
+#[test]
+fn a_coefficient_of_1e15_does_not_prove_a_wrong_bound() {
+    let mut p = read(
+        "VER\n3\nOBJSENSE\nMAX\nVAR\n4 1\nF 4\nINT\n2\n2\n3\nCON\n14 3\nL+ 10\nQ 2\nQ 2\n\
+         OBJACOORD\n3\n0 3.0\n1 -0.1\n3 2.0\nACOORD\n19\n0 0 -1.0\n0 2 3.0\n0 3 -2.0\n\
+         1 2 1e15\n1 3 -1.0\n2 0 1.0\n3 0 -1.0\n4 1 0.1\n5 1 -0.1\n6 2 1.0\n7 2 -1.0\n\
+         8 3 1.0\n9 3 -1.0\n10 0 1.0\n10 1 -0.30000000000000004\n11 1 -0.2\n11 3 2.0\n12 3 3.0\n13 2 1.0\n\
+         BCOORD\n11\n0 5.0\n1 2.5\n2 4.0\n3 4.0\n4 4.0\n5 4.0\n7 1.0\n9 1.0\n11 -1.0\n\
+         12 2.0\n13 -2.0\n",
+    );
+    // The stored minimisation is -(3 x0 - 0.1 x1 + 2 x3) + 1/2 x'Px with 1/2 x'Px =
+    // 4 (x2 - x3)^2 (upper triangle of P).
+    assert_eq!(p.objective_sign, -1.0);
+    p.p =
+        riskcone::dsl::CscMatrix::from_triplets(4, 4, vec![(2, 2, 8.0), (2, 3, -8.0), (3, 3, 8.0)]);
+    // As the fuzzer's program had them: rows 2-3, 6-7 and 8-9 are the bounds of x0, x2, x3.
+    for (j, lower, upper) in [(0, 2, 3), (2, 6, 7), (3, 8, 9)] {
+        p.bound_rows[j] = riskcone::dsl::program::BoundRows {
+            lower: Some(lower),
+            upper: Some(upper),
+        };
+        p.variables[j].lower = -p.b[lower];
+        p.variables[j].upper = p.b[upper];
+    }
+    let x = [4.0, -40.0, 1.0, 1.0];
+    let rows = p.a.rows();
+    let s: Vec<f64> = (0..p.m())
+        .map(|r| p.b[r] - rows[r].iter().map(|&(j, v)| v * x[j]).sum::<f64>())
+        .collect();
+    assert!(s[..10].iter().all(|&v| v >= 0.0), "{s:?}");
+    assert!(s[10] >= s[11].abs() && s[12] >= s[13].abs(), "{s:?}");
+    let value = 3.0 * x[0] - 0.1 * x[1] + 2.0 * x[3] - 4.0 * (x[2] - x[3]) * (x[2] - x[3]);
+    assert_eq!(value, 18.0);
+    let sol = BranchAndBound::new()
+        .solve(&p, &SolveOptions::default())
+        .unwrap();
+    assert!(
+        !matches!(sol.status, Status::Infeasible | Status::Unbounded),
+        "{:?}",
+        sol.status
+    );
+    // A maximisation: the bound may not lie below an attained value.
+    let bound = sol.bound.expect("a bound");
+    assert!(bound >= 18.0 - 1e-6, "{:?} {bound}", sol.status);
+    if sol.status == Status::Optimal {
+        assert!(
+            (sol.objective.unwrap() - 18.0).abs() < 1e-5,
+            "{:?}",
+            sol.objective
+        );
+    }
+}
+
+/// Found by tests/solver_fuzz.rs: Pajarito's `pajtest_soc_unbounded` with the coefficient
+/// -1e9 on the continuous `x2` in the row `x1 - 1e9 x2 - 5 >= 0`. By hand: min `x2` subject to
+/// `3 x0 - x1 - x2 = 0`, `x0 <= 10`, `2 x1 >= x3`, `x1 - 1e9 x2 >= 5`, `x3 in [-1, 1]` and
+/// `x3 >= x0^2` (the cone); `x = (0, 1, -1, 0)` is feasible (`1 + 1e9 >= 5`) and
+/// `d = (0, 1, -1, 0)` keeps every row (`-1 + 1 = 0`, `1 + 1e9 >= 0`, `2 >= 0`) while the
+/// objective falls by 1 per step: unbounded. After the root's ray, the search for a feasible
+/// point (zero objective) found one at once but could not prove its bound on this badly
+/// scaled program and ran on; a constant objective now bounds every node, and any point of
+/// that search proves feasibility.
+#[test]
+fn a_badly_scaled_unbounded_program_finds_its_feasible_point() {
+    let p = read(
+        "VER\n3\nOBJSENSE\nMIN\nVAR\n4 1\nF 4\nINT\n2\n0\n1\nCON\n9 3\nL= 1\nL+ 5\nQ 3\n\
+         OBJACOORD\n1\n2 1.0\nACOORD\n13\n0 0 3.0\n0 1 -1.0\n0 2 -1.0\n1 0 -1.0\n3 1 2.0\n\
+         3 3 -1.0\n4 1 2.0\n4 3 -1.0\n5 1 1.0\n5 2 -1000000000.0\n6 3 1.0\n7 3 -1.0\n\
+         8 0 2.0\nBCOORD\n5\n1 10.0\n2 1.0\n5 -5.0\n6 1.0\n7 1.0\n",
+    );
+    // Without the fixes the second search never ends: a node limit makes that a failure.
+    let options = SolveOptions {
+        node_limit: Some(500),
+        ..SolveOptions::default()
+    };
+    let sol = BranchAndBound::new().solve(&p, &options).unwrap();
+    assert_eq!(sol.status, Status::Unbounded);
+    // The point is found within a few nodes, and then bounds every other node.
+    assert!(sol.stats.nodes < 100, "{}", sol.stats.nodes);
+}

@@ -13,41 +13,34 @@
 //! `y` of the scaled program maps back to `x = S y`, which is then checked on the program as
 //! the user gave it like every other point.
 //!
-//! Only continuous columns whose magnitude (the largest `|A_ij|`, or `sqrt |P_ij|`) lies
-//! outside `[1 / COLUMN_RANGE, COLUMN_RANGE]` are scaled, to a magnitude within a factor
-//! `sqrt 2` of 1, by a power of two (so that scaling and mapping back are exact); integer
-//! columns keep their units, since their integrality and bound rows are stated in them. No
-//! column of the CBLIB instances or of the planning programs lies outside the range, so
-//! those are solved exactly as before.
+//! Which columns are in extreme units is read from the rows: a *group* is one linear row, one
+//! whole nonlinear cone block (its rows share their units), or the objective (`|q_j|`, and
+//! `sqrt |P_ij|`: a quadratic term scales with `s_j^2`). A continuous column is scaled when,
+//! in every group it shares with another column, its largest entry is below
+//! `1 / COLUMN_RANGE` times the largest entry of the group's other columns (or above
+//! `COLUMN_RANGE` times it), and there is at least one such group. Its factor is the power of
+//! two nearest to `1 / sqrt(lo hi)`, `lo` and `hi` the smallest and largest of those ratios,
+//! so that the column ends up level with its neighbours, and scaling and mapping back are
+//! exact. Rows with one column (bounds) say nothing about units and are not read; a row in
+//! extreme units (all its entries scaled alike) leaves every ratio as it was, and is left to
+//! Clarabel's own equilibration, as is a single extreme coefficient in a column that is
+//! ordinary elsewhere. Integer columns keep their units, since their integrality and bound
+//! rows are stated in them. No column of the CBLIB instances or of the planning programs is
+//! scaled, so those are solved exactly as before.
 
 use crate::certificate::{repair_ray, VariableBox};
 use crate::solver::SolveOptions;
-use riskcone_dsl::ConeProgram;
+use riskcone_dsl::{Cone, ConeProgram};
 
-/// Columns whose magnitude lies within `[1 / COLUMN_RANGE, COLUMN_RANGE]` are left alone.
-/// Within that range Clarabel's own equilibration (factors up to `1e4`) reaches a magnitude
-/// near 1; the CBLIB instances' largest column magnitude is 300 (the `clay` instances).
+/// A column is scaled when its entries are below `1 / COLUMN_RANGE` times, or above
+/// `COLUMN_RANGE` times, those of the other columns in every group it shares with them.
+/// Within that range Clarabel's own equilibration (factors up to `1e4`) levels the columns;
+/// the CBLIB instances' largest ratio is 300 (the `clay` instances).
 pub const COLUMN_RANGE: f64 = 1e3;
 
 /// Scale factors are powers of two within `2^-MAX_EXPONENT ..= 2^MAX_EXPONENT`, so that a
 /// point of moderate size maps back without overflow.
 const MAX_EXPONENT: i32 = 120;
-
-/// The magnitude of column `j`: its largest `|A_ij|`, or `sqrt |P_ij|` when larger (a
-/// quadratic term scales with `s_j^2`). 0 for an empty column.
-fn magnitude(program: &ConeProgram, j: usize) -> f64 {
-    let a = &program.a;
-    let mut m = a.nzval[a.colptr[j]..a.colptr[j + 1]]
-        .iter()
-        .fold(0.0f64, |m, v| m.max(v.abs()));
-    let p = &program.p;
-    if j < p.n {
-        for idx in p.colptr[j]..p.colptr[j + 1] {
-            m = m.max(p.nzval[idx].abs().sqrt());
-        }
-    }
-    m
-}
 
 /// The power of two nearest to `1 / m`, within the exponent limit.
 fn factor(m: f64) -> f64 {
@@ -58,18 +51,108 @@ fn factor(m: f64) -> f64 {
     2f64.powi(exponent as i32)
 }
 
-/// Per-column factors `s_j` for `program` (1 for integer columns and columns within range),
-/// or `None` when every factor is 1.
+/// The largest magnitude of each column in each group: `(group, column, magnitude)`, one
+/// entry per pair, zeros left out; and the number of groups.
+fn group_entries(program: &ConeProgram) -> (Vec<(usize, usize, f64)>, usize) {
+    let m = program.m();
+    let mut group = vec![0usize; m];
+    let mut groups = 0;
+    let mut start = 0;
+    for cone in &program.cones {
+        let rows = start..(start + cone.dim()).min(m);
+        start += cone.dim();
+        match cone {
+            Cone::Zero(_) | Cone::Nonnegative(_) => {
+                for r in rows {
+                    group[r] = groups;
+                    groups += 1;
+                }
+            }
+            _ => {
+                group[rows].iter_mut().for_each(|g| *g = groups);
+                groups += 1;
+            }
+        }
+    }
+    let objective = groups;
+    let a = &program.a;
+    let mut entries = Vec::with_capacity(a.nnz() + program.n);
+    for j in 0..a.n {
+        // Rows are sorted within a column and a block's rows are contiguous, so a column's
+        // entries in one group are consecutive.
+        let mut last: Option<(usize, f64)> = None;
+        for idx in a.colptr[j]..a.colptr[j + 1] {
+            let Some(&g) = group.get(a.rowval[idx]) else {
+                continue;
+            };
+            let v = a.nzval[idx].abs();
+            last = match last {
+                Some((lg, lv)) if lg == g => Some((g, lv.max(v))),
+                Some((lg, lv)) => {
+                    entries.push((lg, j, lv));
+                    Some((g, v))
+                }
+                None => Some((g, v)),
+            };
+        }
+        if let Some((g, v)) = last {
+            entries.push((g, j, v));
+        }
+    }
+    let mut objective_size: Vec<f64> = program.q.iter().map(|v| v.abs()).collect();
+    objective_size.resize(program.n, 0.0);
+    for (r, c, v) in program.p.triplets() {
+        for k in [r, c] {
+            if let Some(o) = objective_size.get_mut(k) {
+                *o = o.max(v.abs().sqrt());
+            }
+        }
+    }
+    for (j, &v) in objective_size.iter().enumerate() {
+        entries.push((objective, j, v));
+    }
+    entries.retain(|e| e.2 > 0.0 && e.2.is_finite());
+    (entries, groups + 1)
+}
+
+/// Per-column factors `s_j` for `program` (1 for integer columns and columns level with their
+/// neighbours), or `None` when every factor is 1.
 pub(crate) fn column_scales(program: &ConeProgram, integer: &[bool]) -> Option<Vec<f64>> {
+    let (entries, groups) = group_entries(program);
+    // The two largest entries of each group, the first with its column.
+    let mut first = vec![(0.0f64, usize::MAX); groups];
+    let mut second = vec![0.0f64; groups];
+    for &(g, j, v) in &entries {
+        if v > first[g].0 {
+            second[g] = first[g].0;
+            first[g] = (v, j);
+        } else if v > second[g] {
+            second[g] = v;
+        }
+    }
+    // Per column: the smallest and largest ratio to the group's other columns.
+    let mut ratio = vec![(f64::INFINITY, 0.0f64); program.n];
+    for &(g, j, v) in &entries {
+        let others = if first[g].1 == j {
+            second[g]
+        } else {
+            first[g].0
+        };
+        if others > 0.0 {
+            let r = v / others;
+            ratio[j] = (ratio[j].0.min(r), ratio[j].1.max(r));
+        }
+    }
     let mut scales = vec![1.0; program.n];
     let mut any = false;
     for (j, s) in scales.iter_mut().enumerate() {
         if integer.get(j).copied().unwrap_or(false) {
             continue;
         }
-        let m = magnitude(program, j);
-        if m.is_finite() && m > 0.0 && !(1.0 / COLUMN_RANGE..=COLUMN_RANGE).contains(&m) {
-            *s = factor(m);
+        let (lo, hi) = ratio[j];
+        let extreme = hi < 1.0 / COLUMN_RANGE || lo > COLUMN_RANGE;
+        if extreme && lo > 0.0 && hi.is_finite() {
+            *s = factor((lo * hi).sqrt());
             any |= *s != 1.0;
         }
     }
@@ -153,10 +236,12 @@ pub(crate) fn repair_ray_in_units(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use riskcone_dsl::{Cone, CscMatrix, Model};
+    use riskcone_dsl::{CscMatrix, Model};
 
-    /// Columns: 0 with entries 1e-12 (scaled), 1 with 300 (in range), 2 an integer with 1e-9
-    /// (kept), 3 with 2e6 (scaled down), and a quadratic term on column 0.
+    /// Columns 0 (continuous, `1e-12` beside ordinary entries), 1 (continuous, ordinary), 2
+    /// (integer), 3 (continuous, `2e6` beside 300); rows
+    /// `3 x2 + 1e-12 x0`, `-5e-13 x0` (alone: a bound), `2e6 x3 + x1 + 300 x2`, `x1 + x2`;
+    /// objective `-1e-12 x0 + x1 + x2 + 1e-24 x0^2`.
     fn program() -> ConeProgram {
         let mut m = Model::new();
         for name in ["a", "b", "c", "d"] {
@@ -164,62 +249,85 @@ mod tests {
         }
         let mut p = m.compile().unwrap();
         p.a = CscMatrix::from_triplets(
-            2,
+            4,
             4,
             vec![
+                (0, 2, 3.0),
                 (0, 0, 1e-12),
                 (1, 0, -5e-13),
-                (0, 1, 300.0),
-                (1, 2, 1e-9),
-                (0, 3, 2e6),
+                (2, 3, 2e6),
+                (2, 1, 1.0),
+                (2, 2, 300.0),
+                (3, 1, 1.0),
+                (3, 2, 1.0),
             ],
         );
-        p.b = vec![1.0, 2.0];
-        p.cones = vec![Cone::Nonnegative(2)];
-        p.q = vec![-1e-12, 1.0, 1.0, 1.0];
+        p.b = vec![1.0, 2.0, 3.0, 4.0];
+        p.cones = vec![Cone::Nonnegative(4)];
+        p.q = vec![-1e-12, 1.0, 1.0, 0.0];
         p.p = CscMatrix::from_triplets(4, 4, vec![(0, 0, 1e-24)]);
         p.integers = vec![2];
         p
     }
 
+    const INTEGER: [bool; 4] = [false, false, true, false];
+
     #[test]
-    fn only_continuous_columns_out_of_range_get_a_power_of_two() {
+    fn continuous_columns_in_extreme_units_get_a_power_of_two() {
         let p = program();
-        let integer = [false, false, true, false];
-        let s = column_scales(&p, &integer).expect("two columns out of range");
-        // log2(1e-12) = -39.86 rounds to -40; log2(2e6) = 20.93 rounds to 21.
-        assert_eq!(s, vec![1099511627776.0, 1.0, 1.0, 1.0 / 2097152.0]);
+        let s = column_scales(&p, &INTEGER).expect("two columns in extreme units");
+        // Column 0: ratios 1e-12 / 3 (row 0) and 1e-12 / 1 (objective; sqrt 1e-24 = 1e-12),
+        // sqrt(3.33e-13 * 1e-12) = 5.77e-13, log2 = -40.66 rounds to -41. Column 3: 2e6 / 300
+        // = 6667 (row 2), log2 = 12.70 rounds to 13. Column 1 is ordinary in row 3 and the
+        // objective although tiny beside 2e6 in row 2.
+        assert_eq!(s, vec![2199023255552.0, 1.0, 1.0, 1.0 / 8192.0]);
         let q = scaled_program(&p, &s);
-        // 1e-12 * 2^40 = 1.0995..., 2e6 / 2^21 = 0.9537...: within sqrt 2 of 1.
-        assert!((q.a.nzval[0] - 1.099511627776).abs() < 1e-12);
-        assert!((q.a.nzval[3] - 1e-9).abs() < 1e-24);
-        assert!((q.a.nzval[4] - 0.95367431640625).abs() < 1e-15);
-        assert!((q.q[0] + 1.099511627776).abs() < 1e-12);
-        assert!((q.p.nzval[0] - 1.099511627776f64.powi(2)).abs() < 1e-12);
+        // Entries in CSC order: column 0 rows 0, 1; column 1 rows 2, 3; column 2 rows 0, 2,
+        // 3; column 3 row 2. 1e-12 * 2^41 = 2.199..., 2e6 / 2^13 = 244.14...
+        assert!((q.a.nzval[0] - 2.199023255552).abs() < 1e-12);
+        assert!((q.a.nzval[1] + 1.099511627776).abs() < 1e-12);
+        assert_eq!(&q.a.nzval[2..7], &p.a.nzval[2..7]);
+        assert!((q.a.nzval[7] - 244.140625).abs() < 1e-12);
+        assert!((q.q[0] + 2.199023255552).abs() < 1e-12);
+        assert!((q.p.nzval[0] - 2.199023255552f64.powi(2)).abs() < 1e-12);
         assert_eq!(q.b, p.b);
         assert_eq!(q.cones, p.cones);
-        // A point maps back exactly, and the rows' slacks agree: A x = (A S) y.
+        // A point maps back exactly, and the rows and the objective agree: A x = (A S) y.
         let y = [3.0, -1.0, 2.0, 0.5];
         let mut x = y;
         unscale(&mut x, &s);
-        assert_eq!(x[0], 3.0 * 1099511627776.0);
-        for r in 0..2 {
-            assert!((p.a.mul_vec(&x)[r] - q.a.mul_vec(&y)[r]).abs() < 1e-9);
+        assert_eq!(x[0], 3.0 * 2199023255552.0);
+        let (ax, ay) = (p.a.mul_vec(&x), q.a.mul_vec(&y));
+        for r in 0..4 {
+            assert!((ax[r] - ay[r]).abs() < 1e-9 * ax[r].abs().max(1.0));
         }
         assert!((p.objective_value(&x) - q.objective_value(&y)).abs() < 1e-9);
     }
 
     #[test]
-    fn a_program_within_range_is_not_scaled() {
+    fn level_columns_rows_in_extreme_units_and_bounds_are_not_scaled() {
         let mut p = program();
-        p.a.nzval = vec![1.0, -0.5, 300.0, 1e-9, 2.0];
+        // Column 0 at 4e-3 / 3 and 2e-3 / 1 of its neighbours, column 3 at 1000 / 300: within
+        // range.
+        p.a.nzval = vec![4e-3, -5e-13, 1.0, 1.0, 3.0, 300.0, 1.0, 1000.0];
+        p.q[0] = -2e-3;
         p.p = CscMatrix::from_triplets(4, 4, vec![]);
-        assert_eq!(column_scales(&p, &[false, false, true, false]), None);
-        // A quadratic term counts by its square root: 1e-24 alone is out of range.
+        assert_eq!(column_scales(&p, &INTEGER), None);
+        // Row 0 in extreme units (`3e12 x2 + 4e9 x0`, every entry times 1e12): ratios unchanged.
+        p.a.nzval[0] *= 1e12;
+        p.a.nzval[4] *= 1e12;
+        assert_eq!(column_scales(&p, &INTEGER), None);
+        // A column that only has a bound row (and no objective term) is not read at all.
         p.a.nzval[0] = 0.0;
-        p.a.nzval[1] = 0.0;
-        p.p = CscMatrix::from_triplets(4, 4, vec![(0, 0, 1e-24)]);
-        let s = column_scales(&p, &[false, false, true, false]).unwrap();
-        assert_eq!(s[0], 1099511627776.0);
+        p.q[0] = 0.0;
+        assert_eq!(column_scales(&p, &INTEGER), None);
+        // Integer columns keep their units however small their entries.
+        let mut q = program();
+        q.a.nzval[4] = 1e-12;
+        q.a.nzval[5] = 1e-12;
+        q.a.nzval[6] = 1e-12;
+        q.q[2] = 1e-12;
+        let s = column_scales(&q, &INTEGER).unwrap();
+        assert_eq!(s[2], 1.0);
     }
 }

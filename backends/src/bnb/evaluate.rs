@@ -312,14 +312,34 @@ impl<S: RelaxationSession> Worker<S> {
             out
         };
         match r.status {
-            RelaxStatus::Solved => {
+            // A full-accuracy claim is taken at its word only on a program in ordinary units,
+            // and only for a point that passes the point check. Clarabel's tolerances are
+            // relative to the norms of its data: beside a coefficient of 1e15 a `Solved`
+            // point can miss other rows by 1e-4 (relative), or be feasible at an objective
+            // 0.05 above the relaxation's optimum (found by tests/solver_fuzz.rs). Otherwise
+            // the point is bounded like one of a solve stopped early: by the certified bound
+            // of its dual point, and settled when that is within the solver's accuracy of
+            // its objective.
+            RelaxStatus::Solved
+                if !ctx.prep.badly_scaled
+                    && point_violation(ctx.original, self.session.x()).relative
+                        <= FEASIBILITY_TOL =>
+            {
                 self.relaxed_x.copy_from_slice(self.session.x());
                 Relaxed::Point {
                     bound: r.bound,
                     exact: true,
                 }
             }
-            RelaxStatus::Inexact => {
+            // A constant objective bounds every node by itself, whatever the dual point.
+            RelaxStatus::Solved | RelaxStatus::Inexact if ctx.prep.constant_objective => {
+                self.relaxed_x.copy_from_slice(self.session.x());
+                Relaxed::Point {
+                    bound: ctx.program.objective_constant,
+                    exact: true,
+                }
+            }
+            RelaxStatus::Solved | RelaxStatus::Inexact => {
                 self.relaxed_x.copy_from_slice(self.session.x());
                 self.masked_dual(ctx);
                 let bound = with_box(self, &mut |w, b| Relaxed::Point {
@@ -451,9 +471,9 @@ impl<S: RelaxationSession> Worker<S> {
         let r = self.relax(ctx, true, &mut |w| {
             let c = w.fixed_candidate(ctx);
             let ok = c.is_some();
-            if ok {
-                found = c;
-            }
+            // Every attempt's point that passes is a candidate: keep the best, not the last
+            // (a later attempt runs only because the earlier bound was not proven).
+            found = Candidate::better(found.take(), c);
             ok
         });
         if found.is_none() && matches!(r, Relaxed::Point { .. }) {

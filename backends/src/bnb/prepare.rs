@@ -54,6 +54,41 @@ pub(crate) struct Prepared<'a> {
     /// ([`column_scales`](crate::scaling::column_scales) of `program`; `None`: none), under
     /// which the Clarabel relaxation solves and rays are checked.
     pub scales: Option<Vec<f64>>,
+    /// The entries of `A` (in the units of `scales`) span more than [`BADLY_SCALED`]: a
+    /// relaxation's `Solved` claim is then checked against its certified bound
+    /// ([`evaluate`](super::evaluate)).
+    pub badly_scaled: bool,
+    /// The objective is its constant alone (`q = 0`, `P = 0`, as in the search for a feasible
+    /// point after an unbounded root): every node is bounded by the constant.
+    pub constant_objective: bool,
+}
+
+/// A program whose nonzero entries of `A` span more than this ratio (largest over smallest
+/// magnitude, after column scaling) is badly scaled. The CBLIB instances span at most 9.3e6
+/// (`pajtest_sdp_cardls`), the planning programs of scene 1 at most 7.3e4; the solver fuzzer's
+/// extreme coefficients (1e9 to 1e15 beside entries near 1) and rows scaled by up to 1e12 lie
+/// beyond.
+pub const BADLY_SCALED: f64 = 1e8;
+
+/// Largest over smallest nonzero `|A_ij s_j|` (1 for a matrix without nonzeros).
+fn entry_range(program: &ConeProgram, scales: Option<&[f64]>) -> f64 {
+    let a = &program.a;
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for j in 0..a.n {
+        let s = scales.and_then(|s| s.get(j)).copied().unwrap_or(1.0);
+        for v in &a.nzval[a.colptr[j]..a.colptr[j + 1]] {
+            let v = (v * s).abs();
+            if v > 0.0 && v.is_finite() {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+    }
+    if hi > 0.0 {
+        hi / lo
+    } else {
+        1.0
+    }
 }
 
 /// Which side of a variable a bound row holds.
@@ -235,8 +270,13 @@ pub(crate) fn prepare<'a>(
         }
     }
     let scales = column_scales(program.as_ref(), &integer);
+    let badly_scaled = entry_range(program.as_ref(), scales.as_deref()) > BADLY_SCALED;
+    let p = program.as_ref();
+    let constant_objective = p.q.iter().all(|&v| v == 0.0) && p.p.nzval.iter().all(|&v| v == 0.0);
     Ok(Some(Prepared {
         scales,
+        badly_scaled,
+        constant_objective,
         program,
         rows,
         lower,

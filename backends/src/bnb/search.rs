@@ -295,13 +295,20 @@ pub(crate) fn solve<S: Relaxation>(
         reduced_accuracy: solution.stats.reduced_accuracy || found.stats.reduced_accuracy,
         trace: Vec::new(),
     };
-    Ok(match found.status {
-        Status::Optimal => Solution {
+    // Any incumbent of that search proves feasibility (it passed the point check on the
+    // program's rows, integers integral), whether or not the search also proved its zero
+    // objective optimal: on a badly scaled program a node's bound may stay unproven.
+    let feasible = found.has_point()
+        && found.objective.is_some()
+        && !matches!(found.status, Status::Infeasible | Status::Unbounded);
+    Ok(if feasible {
+        Solution {
             x: found.x,
             ray,
             ..Solution::without_point(Status::Unbounded, stats)
-        },
-        other => Solution::without_point(other, stats),
+        }
+    } else {
+        Solution::without_point(found.status, stats)
     })
 }
 
