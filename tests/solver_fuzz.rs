@@ -518,11 +518,12 @@ fn mutate(e: &mut Editable, g: Gene) -> Option<Effect> {
             Some(same)
         }
         1 => {
-            // x_j = c y_j for a continuous column, c = 10^k with k in -6..=6: the same optimum.
-            // (From 1e-9 down, wrong answers remain, all from a `Solved` Clarabel answer taken
-            // at its word: `pajtest_soc_unbounded` scaled by 1e-12 comes back `optimal`.)
+            // x_j = c y_j for a continuous column, c = 10^k with k in -12..=12: the same
+            // optimum. (Until the solvers scaled such columns back, from 1e-9 down a `Solved`
+            // Clarabel answer taken at its word gave wrong answers: `pajtest_soc_unbounded`
+            // scaled by 1e-12 came back `optimal`.)
             let j = pick(&continuous, g.a)?;
-            let c = 10f64.powi(i32::from(g.k % 7));
+            let c = 10f64.powi(i32::from(g.k % 13));
             for block in &mut e.blocks {
                 for row in &mut block.rows {
                     for (col, v) in &mut row.entries {

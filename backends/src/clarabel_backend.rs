@@ -15,6 +15,10 @@
 //! - a reduced-accuracy stop ("almost solved") is [`Status::AlmostOptimal`] unless the checks
 //!   prove it optimal anyway, the iteration limit [`Status::IterationLimit`].
 //!
+//! Continuous columns in extreme units are solved in units near 1 ([`scaling`](crate::scaling):
+//! `x_j = s_j y_j`, `s_j` a power of two), and the point or ray mapped back before any check;
+//! a ray that fails in the user's units is checked in the scaled ones.
+//!
 //! A result that fails its check is solved again with other settings (tighter tolerances; no
 //! equilibration; shorter steps with more iterations; stronger regularisation); when none
 //! passes, the answer is [`Status::NumericalError`] (with the best checked point, if any).
@@ -26,6 +30,7 @@ use crate::certificate::{
     ALMOST_FEASIBILITY_TOL, FEASIBILITY_TOL,
 };
 use crate::error::SolverError;
+use crate::scaling::{column_scales, repair_ray_in_units, scaled_program, unscale};
 use crate::solution::{Solution, SolveStats, Status};
 use crate::solver::{Capabilities, SolveOptions, Solver};
 use clarabel::algebra::CscMatrix as ClCsc;
@@ -222,10 +227,13 @@ enum Mode {
     Recession,
 }
 
-/// Read and check a finished Clarabel solve of `program`.
+/// Read and check a finished Clarabel solve of `program`, whose point (or ray) in the user's
+/// units is `x` (Clarabel's own times the column `scales`, when the columns were scaled).
 fn verdict(
     program: &ConeProgram,
     solver: &DefaultSolver<f64>,
+    x: &[f64],
+    scales: Option<&[f64]>,
     bounds: &VariableBox<'_>,
     options: &SolveOptions,
     mode: Mode,
@@ -243,7 +251,7 @@ fn verdict(
         | SolverStatus::MaxIterations
         | SolverStatus::InsufficientProgress
         | SolverStatus::NumericalError => {
-            let x = sol.x.clone();
+            let x = x.to_vec();
             let full = sol.status == SolverStatus::Solved;
             let certified = dual_bound(program, &x, &sol.z, bounds);
             // At full accuracy Clarabel's own objectives are trusted to its gap tolerance.
@@ -294,8 +302,11 @@ fn verdict(
         }
         SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
             let ray = match mode {
-                Mode::Program => repair_ray(program, &sol.x, &[], bounds, options),
-                Mode::Feasibility | Mode::Recession => improving_ray(program, &sol.x, &[], bounds),
+                // In the user's units, then in the scaled ones (a column in tiny units swamps
+                // the others there).
+                Mode::Program => repair_ray(program, x, &[], bounds, options)
+                    .or_else(|| repair_ray_in_units(program, x, &[], bounds, options, scales?)),
+                Mode::Feasibility | Mode::Recession => improving_ray(program, x, &[], bounds),
             };
             match ray {
                 Some(d) => Verdict::Ray(d),
@@ -303,7 +314,7 @@ fn verdict(
             }
         }
         SolverStatus::MaxTime | SolverStatus::CallbackTerminated => {
-            Verdict::TimeLimit(checked_point(&sol.x, FEASIBILITY_TOL).map(|o| (o, sol.x.clone())))
+            Verdict::TimeLimit(checked_point(x, FEASIBILITY_TOL).map(|o| (o, x.to_vec())))
         }
         SolverStatus::Unsolved => Verdict::Nothing,
     }
@@ -349,8 +360,13 @@ fn solve_checked(
         upper: &upper,
     };
     let base = clarabel_settings(options, true)?;
-    let p = to_clarabel_csc(&program.p);
-    let a = to_clarabel_csc(&program.a);
+    // Continuous columns in extreme units are solved in units near 1 (`scaling`); integrality
+    // is ignored here, so every column may be scaled.
+    let scales = column_scales(program, &integer);
+    let scaled = scales.as_ref().map(|s| scaled_program(program, s));
+    let data = scaled.as_ref().unwrap_or(program);
+    let p = to_clarabel_csc(&data.p);
+    let a = to_clarabel_csc(&data.a);
     let cones = to_clarabel_cones(&program.cones)?;
     let mut best: Option<Verdict> = None;
     let mut attempts = vec![base.clone()];
@@ -366,13 +382,25 @@ fn solve_checked(
             }
             settings.time_limit = left;
         }
-        let mut solver = DefaultSolver::new(&p, &program.q, &a, &program.b, &cones, settings)
+        let mut solver = DefaultSolver::new(&p, &data.q, &a, &program.b, &cones, settings)
             .map_err(backend_error)?;
         solver.solve();
+        let mut x = solver.solution.x.clone();
+        if let Some(s) = &scales {
+            unscale(&mut x, s);
+        }
         stats.iterations += u64::from(solver.solution.iterations);
         stats.relaxations += 1;
         stats.reduced_accuracy |= map_status(solver.solution.status).1;
-        let v = verdict(program, &solver, &bounds, options, mode);
+        let v = verdict(
+            program,
+            &solver,
+            &x,
+            scales.as_deref(),
+            &bounds,
+            options,
+            mode,
+        );
         let done = v.is_final();
         best = Some(match best.take() {
             // A point is better than nothing; among points, the first (least perturbed

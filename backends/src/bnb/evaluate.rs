@@ -5,14 +5,18 @@
 //! Every claim of the relaxation is checked ([`certificate`](crate::certificate)) before it
 //! is used:
 //! - a point of a solve at full accuracy bounds its node by the smaller of the primal and
-//!   dual objectives (the solver's gap accounted for); a point of a solve stopped early by the
-//!   certified bound of its dual point over the node's box, or not at all (the node is then
-//!   branched on with its parent's bound);
+//!   dual objectives (the solver's gap accounted for), when the point passes the point check
+//!   and the program is not badly scaled ([`Prepared::badly_scaled`]); otherwise, and for a
+//!   point of a solve stopped early, by the certified bound of its dual point over the node's
+//!   box, or not at all (the node is then branched on with its parent's bound); a constant
+//!   objective bounds every node by itself;
+//! - an unboundedness claim's ray is checked in the user's units, then in the units of the
+//!   column scaling ([`scaling`](crate::scaling)) under which Clarabel solved;
 //! - an infeasibility claim closes a node only when its certificate passes
 //!   [`certifies_infeasible`](crate::certificate::certifies_infeasible) (or when propagation
 //!   finds the node infeasible first);
 //! - an unboundedness claim is used only with a ray that passes
-//!   [`improving_ray`](crate::certificate::improving_ray);
+//!   [`improving_ray`](crate::certificate::improving_ray) (in one of those units);
 //! - a candidate incumbent is offered only when it passes the point check on the program as the
 //!   user gave it (integers exactly integral); one that fails is solved again at tighter
 //!   tolerances (polished), and dropped if that fails too.
