@@ -66,9 +66,10 @@
 //! [`mip_gap`]) and `tol = 10 * feas_tol * max(1, |bound|)` is the accuracy of an
 //! interior-point objective: a relaxation within it of the incumbent is treated as no better.
 //! A node's bound is the smaller of its relaxation's primal and dual objectives (and at least
-//! its parent's; on a badly scaled program, whose entries of `A` span more than 1e8, and for a
-//! relaxation point that fails the point check, the certified bound of its dual point instead), raised to the next value an integer point can have when the objective's
-//! values lie on a grid (`objective.rs`: integer columns, or a column an equality defines
+//! its parent's; on a badly scaled program, whose entries of `A` within a row or a column span
+//! more than 1e8, and for a relaxation point that fails the point check, the certified bound
+//! of its dual point instead), raised to the next value an integer point can have when the
+//! objective's values lie on a grid (`objective.rs`: integer columns, or a column an equality defines
 //! from integers, with commensurable coefficients). The reported `bound` is the smallest of the open nodes' bounds, the closed
 //! nodes' `bound + tol` and the incumbent; with the tree exhausted it is within `allowed` of
 //! the incumbent, so [`Status::Optimal`] comes with a gap that meets one of the tolerances.

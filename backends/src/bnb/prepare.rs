@@ -54,41 +54,54 @@ pub(crate) struct Prepared<'a> {
     /// ([`column_scales`](crate::scaling::column_scales) of `program`; `None`: none), under
     /// which the Clarabel relaxation solves and rays are checked.
     pub scales: Option<Vec<f64>>,
-    /// The entries of `A` (in the units of `scales`) span more than [`BADLY_SCALED`]: a
-    /// relaxation's `Solved` claim is then checked against its certified bound
-    /// ([`evaluate`](super::evaluate)).
+    /// The entries of `A` (in the units of `scales`) within a row or a column span more than
+    /// [`BADLY_SCALED`]: a relaxation's `Solved` claim is then checked against its certified
+    /// bound ([`evaluate`](super::evaluate)).
     pub badly_scaled: bool,
     /// The objective is its constant alone (`q = 0`, `P = 0`, as in the search for a feasible
     /// point after an unbounded root): every node is bounded by the constant.
     pub constant_objective: bool,
 }
 
-/// A program whose nonzero entries of `A` span more than this ratio (largest over smallest
-/// magnitude, after column scaling) is badly scaled. The CBLIB instances span at most 9.3e6
-/// (`pajtest_sdp_cardls`), the planning programs of scene 1 at most 7.3e4; the solver fuzzer's
-/// extreme coefficients (1e9 to 1e15 beside entries near 1) and rows scaled by up to 1e12 lie
-/// beyond.
+/// A program is badly scaled when the nonzero entries of `A` within one row, or within one
+/// column, span more than this ratio (largest over smallest magnitude, after column scaling).
+/// The CBLIB instances span at most 2.5e6 (`pajtest_sdp_cardls`), the planning programs of
+/// scene 1 at most 2.2e3 and their elastic copies (`--explain`) 9.6e5; the solver fuzzer's
+/// extreme coefficients (1e9 to 1e15 beside entries near 1) and rows scaled by up to 1e12
+/// lie beyond.
 pub const BADLY_SCALED: f64 = 1e8;
 
-/// Largest over smallest nonzero `|A_ij s_j|` (1 for a matrix without nonzeros).
-fn entry_range(program: &ConeProgram, scales: Option<&[f64]>) -> f64 {
+/// Largest ratio of largest over smallest nonzero `|A_ij s_j|` within one row and within one
+/// column (1 without nonzeros).
+fn line_range(program: &ConeProgram, scales: Option<&[f64]>) -> f64 {
     let a = &program.a;
-    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    let m = program.m();
+    let mut row_lo = vec![f64::INFINITY; m];
+    let mut row_hi = vec![0.0f64; m];
+    let mut worst = 1.0f64;
     for j in 0..a.n {
         let s = scales.and_then(|s| s.get(j)).copied().unwrap_or(1.0);
-        for v in &a.nzval[a.colptr[j]..a.colptr[j + 1]] {
-            let v = (v * s).abs();
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for idx in a.colptr[j]..a.colptr[j + 1] {
+            let v = (a.nzval[idx] * s).abs();
             if v > 0.0 && v.is_finite() {
                 lo = lo.min(v);
                 hi = hi.max(v);
+                let r = a.rowval[idx];
+                row_lo[r] = row_lo[r].min(v);
+                row_hi[r] = row_hi[r].max(v);
             }
         }
+        if hi > 0.0 {
+            worst = worst.max(hi / lo);
+        }
     }
-    if hi > 0.0 {
-        hi / lo
-    } else {
-        1.0
+    for r in 0..m {
+        if row_hi[r] > 0.0 {
+            worst = worst.max(row_hi[r] / row_lo[r]);
+        }
     }
+    worst
 }
 
 /// Which side of a variable a bound row holds.
@@ -270,7 +283,7 @@ pub(crate) fn prepare<'a>(
         }
     }
     let scales = column_scales(program.as_ref(), &integer);
-    let badly_scaled = entry_range(program.as_ref(), scales.as_deref()) > BADLY_SCALED;
+    let badly_scaled = line_range(program.as_ref(), scales.as_deref()) > BADLY_SCALED;
     let p = program.as_ref();
     let constant_objective = p.q.iter().all(|&v| v == 0.0) && p.p.nzval.iter().all(|&v| v == 0.0);
     Ok(Some(Prepared {
