@@ -5,14 +5,18 @@
 //! Every claim of the relaxation is checked ([`certificate`](crate::certificate)) before it
 //! is used:
 //! - a point of a solve at full accuracy bounds its node by the smaller of the primal and
-//!   dual objectives (the solver's gap accounted for); a point of a solve stopped early by the
-//!   certified bound of its dual point over the node's box, or not at all (the node is then
-//!   branched on with its parent's bound);
+//!   dual objectives (the solver's gap accounted for), when the point passes the point check
+//!   and the program is not badly scaled ([`Prepared::badly_scaled`]); otherwise, and for a
+//!   point of a solve stopped early, by the certified bound of its dual point over the node's
+//!   box, or not at all (the node is then branched on with its parent's bound); a constant
+//!   objective bounds every node by itself;
+//! - an unboundedness claim's ray is checked in the user's units, then in the units of the
+//!   column scaling ([`scaling`](crate::scaling)) under which Clarabel solved;
 //! - an infeasibility claim closes a node only when its certificate passes
 //!   [`certifies_infeasible`](crate::certificate::certifies_infeasible) (or when propagation
 //!   finds the node infeasible first);
 //! - an unboundedness claim is used only with a ray that passes
-//!   [`improving_ray`](crate::certificate::improving_ray);
+//!   [`improving_ray`](crate::certificate::improving_ray) (in one of those units);
 //! - a candidate incumbent is offered only when it passes the point check on the program as the
 //!   user gave it (integers exactly integral); one that fails is solved again at tighter
 //!   tolerances (polished), and dropped if that fails too.
@@ -30,6 +34,7 @@ use super::relaxation::{NodeRelaxation, RelaxStatus, RelaxationSession};
 use crate::certificate::{
     certifies_infeasible, dual_bound, point_violation, repair_ray, VariableBox, FEASIBILITY_TOL,
 };
+use crate::scaling::repair_ray_in_units;
 use crate::solver::SolveOptions;
 use riskcone_dsl::ConeProgram;
 
@@ -311,14 +316,34 @@ impl<S: RelaxationSession> Worker<S> {
             out
         };
         match r.status {
-            RelaxStatus::Solved => {
+            // A full-accuracy claim is taken at its word only on a program in ordinary units,
+            // and only for a point that passes the point check. Clarabel's tolerances are
+            // relative to the norms of its data: beside a coefficient of 1e15 a `Solved`
+            // point can miss other rows by 1e-4 (relative), or be feasible at an objective
+            // 0.05 above the relaxation's optimum (found by tests/solver_fuzz.rs). Otherwise
+            // the point is bounded like one of a solve stopped early: by the certified bound
+            // of its dual point, and settled when that is within the solver's accuracy of
+            // its objective.
+            RelaxStatus::Solved
+                if !ctx.prep.badly_scaled
+                    && point_violation(ctx.original, self.session.x()).relative
+                        <= FEASIBILITY_TOL =>
+            {
                 self.relaxed_x.copy_from_slice(self.session.x());
                 Relaxed::Point {
                     bound: r.bound,
                     exact: true,
                 }
             }
-            RelaxStatus::Inexact => {
+            // A constant objective bounds every node by itself, whatever the dual point.
+            RelaxStatus::Solved | RelaxStatus::Inexact if ctx.prep.constant_objective => {
+                self.relaxed_x.copy_from_slice(self.session.x());
+                Relaxed::Point {
+                    bound: ctx.program.objective_constant,
+                    exact: true,
+                }
+            }
+            RelaxStatus::Solved | RelaxStatus::Inexact => {
                 self.relaxed_x.copy_from_slice(self.session.x());
                 self.masked_dual(ctx);
                 let bound = with_box(self, &mut |w, b| Relaxed::Point {
@@ -352,15 +377,19 @@ impl<S: RelaxationSession> Worker<S> {
             }
             RelaxStatus::Unbounded => {
                 let d = self.session.x().to_vec();
-                with_box(self, &mut |_, b| match repair_ray(
-                    ctx.original,
-                    &d,
-                    &ctx.original.integers,
-                    b,
-                    ctx.options,
-                ) {
-                    Some(ray) => Relaxed::Ray(ray),
-                    None => Relaxed::Failed,
+                let integers = &ctx.original.integers;
+                with_box(self, &mut |_, b| {
+                    // In the user's units first; then in the units the relaxation was solved
+                    // in, where a column in tiny units does not swamp the integer entries.
+                    let ray =
+                        repair_ray(ctx.original, &d, integers, b, ctx.options).or_else(|| {
+                            let s = ctx.prep.scales.as_deref()?;
+                            repair_ray_in_units(ctx.original, &d, integers, b, ctx.options, s)
+                        });
+                    match ray {
+                        Some(ray) => Relaxed::Ray(ray),
+                        None => Relaxed::Failed,
+                    }
                 })
             }
             RelaxStatus::TimeLimit => Relaxed::TimeLimit,
@@ -446,9 +475,9 @@ impl<S: RelaxationSession> Worker<S> {
         let r = self.relax(ctx, true, &mut |w| {
             let c = w.fixed_candidate(ctx);
             let ok = c.is_some();
-            if ok {
-                found = c;
-            }
+            // Every attempt's point that passes is a candidate: keep the best, not the last
+            // (a later attempt runs only because the earlier bound was not proven).
+            found = Candidate::better(found.take(), c);
             ok
         });
         if found.is_none() && matches!(r, Relaxed::Point { .. }) {
