@@ -28,7 +28,7 @@
 //! then only those that bind at the last root point.
 //! Cuts are rows of the relaxation only: candidates are still checked on the user's program.
 
-use super::prepare::prepare;
+use super::prepare::{prepare, Prepared};
 use super::relaxation::{RelaxStatus, Relaxation, RelaxationProblem, RelaxationSession};
 use crate::error::SolverError;
 use crate::solver::SolveOptions;
@@ -463,6 +463,80 @@ fn append_cuts(program: &ConeProgram, cuts: &[Cut]) -> ConeProgram {
     out
 }
 
+/// The MIR cuts of `base`'s linear rows (and their aggregations) violated at `x`, the most
+/// efficient first, each once. `prep` is `base` prepared: its root box (implied integers'
+/// sides rounded inwards) is the box of every bound shift, so each cut holds at every
+/// feasible point of `base` whichever relaxation `x` comes from (a node's point gives
+/// globally valid cuts too).
+fn separate(
+    base: &ConeProgram,
+    prep: &Prepared<'_>,
+    x: &[f64],
+    options: &SolveOptions,
+) -> Vec<Cut> {
+    let p = prep.program.as_ref();
+    let declared: Vec<bool> = prep.integer_of.iter().map(Option::is_some).collect();
+    let integer = implied_integers(base, &declared);
+    // Implied integers take integral values: their root box may be rounded inwards.
+    let (mut lo, mut up) = (prep.col_lower.clone(), prep.col_upper.clone());
+    for j in 0..p.n {
+        if integer[j] && prep.integer_of[j].is_none() {
+            let (l, u) = (
+                (lo[j] - options.int_tol).ceil(),
+                (up[j] + options.int_tol).floor(),
+            );
+            // No integral value in the box: the program is infeasible and the search
+            // will say so; the box is left as it is.
+            if l <= u {
+                (lo[j], up[j]) = (l, u);
+            }
+        }
+    }
+    // Rows of `base` (the appended bound rows are single entries) and the cones'
+    // tangents at the point, to aggregate with.
+    let mut rows = linear_rows(base);
+    let linear = rows.len();
+    // A cut denser than every row would densify the relaxation's factorisation (each
+    // node pays for it): cuts are at most as long as the longest linear row.
+    let longest = rows.iter().map(|r| r.0.len()).max().unwrap_or(0);
+    rows.extend(cone_tangents(base, x));
+    let mut by_column: Vec<Vec<usize>> = vec![Vec::new(); p.n];
+    for (q, (row, _)) in rows.iter().enumerate() {
+        for &(j, _) in row {
+            by_column[j].push(q);
+        }
+    }
+    let slack: Vec<f64> = rows
+        .iter()
+        .map(|(row, beta)| beta - row.iter().map(|&(j, a)| a * x[j]).sum::<f64>())
+        .collect();
+    let eliminate = eliminable(base, &declared, &lo, &up);
+    let mut cuts: Vec<Cut> = (0..linear)
+        .filter(|&q| rows[q].0.iter().any(|e| integer[e.0]))
+        .filter_map(|q| {
+            aggregated_mir(
+                q, &rows, &by_column, &integer, &lo, &up, x, &slack, &eliminate,
+            )
+        })
+        .filter(|c| c.coefs.len() <= longest)
+        // Cuts over continuous columns (Big-M rows) cost more per node than they save:
+        // on CBLIB's clay instances they doubled the time per node for no fewer nodes,
+        // and on tls4 the integer-only ones alone gave the better bound.
+        .filter(|c| c.coefs.iter().all(|e| integer[e.0]))
+        .collect();
+    // The same cut from several starting rows is kept once.
+    cuts.sort_by(|a, b| b.efficacy.total_cmp(&a.efficacy));
+    cuts.dedup_by(|a, b| {
+        a.coefs.len() == b.coefs.len()
+            && (a.rhs - b.rhs).abs() <= 1e-9 * a.rhs.abs().max(1.0)
+            && a.coefs
+                .iter()
+                .zip(&b.coefs)
+                .all(|(p, q)| p.0 == q.0 && (p.1 - q.1).abs() <= 1e-9)
+    });
+    cuts
+}
+
 /// What the root cut rounds did.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct CutRounds {
@@ -547,65 +621,7 @@ pub(crate) fn root_cuts<S: Relaxation>(
         if !fractional {
             break;
         }
-        let declared: Vec<bool> = prep.integer_of.iter().map(Option::is_some).collect();
-        let integer = implied_integers(base, &declared);
-        // Implied integers take integral values: their root box may be rounded inwards.
-        let (mut lo, mut up) = (prep.col_lower.clone(), prep.col_upper.clone());
-        for j in 0..p.n {
-            if integer[j] && prep.integer_of[j].is_none() {
-                let (l, u) = (
-                    (lo[j] - options.int_tol).ceil(),
-                    (up[j] + options.int_tol).floor(),
-                );
-                // No integral value in the box: the program is infeasible and the search
-                // will say so; the box is left as it is.
-                if l <= u {
-                    (lo[j], up[j]) = (l, u);
-                }
-            }
-        }
-        // Rows of `base` (the appended bound rows are single entries) and the cones'
-        // tangents at the point, to aggregate with.
-        let mut rows = linear_rows(base);
-        let linear = rows.len();
-        // A cut denser than every row would densify the relaxation's factorisation (each
-        // node pays for it): cuts are at most as long as the longest linear row.
-        let longest = rows.iter().map(|r| r.0.len()).max().unwrap_or(0);
-        rows.extend(cone_tangents(base, &x));
-        let mut by_column: Vec<Vec<usize>> = vec![Vec::new(); p.n];
-        for (q, (row, _)) in rows.iter().enumerate() {
-            for &(j, _) in row {
-                by_column[j].push(q);
-            }
-        }
-        let slack: Vec<f64> = rows
-            .iter()
-            .map(|(row, beta)| beta - row.iter().map(|&(j, a)| a * x[j]).sum::<f64>())
-            .collect();
-        let eliminate = eliminable(base, &declared, &lo, &up);
-        let mut cuts: Vec<Cut> = (0..linear)
-            .filter(|&q| rows[q].0.iter().any(|e| integer[e.0]))
-            .filter_map(|q| {
-                aggregated_mir(
-                    q, &rows, &by_column, &integer, &lo, &up, &x, &slack, &eliminate,
-                )
-            })
-            .filter(|c| c.coefs.len() <= longest)
-            // Cuts over continuous columns (Big-M rows) cost more per node than they save:
-            // on CBLIB's clay instances they doubled the time per node for no fewer nodes,
-            // and on tls4 the integer-only ones alone gave the better bound.
-            .filter(|c| c.coefs.iter().all(|e| integer[e.0]))
-            .collect();
-        // The same cut from several starting rows is kept once.
-        cuts.sort_by(|a, b| b.efficacy.total_cmp(&a.efficacy));
-        cuts.dedup_by(|a, b| {
-            a.coefs.len() == b.coefs.len()
-                && (a.rhs - b.rhs).abs() <= 1e-9 * a.rhs.abs().max(1.0)
-                && a.coefs
-                    .iter()
-                    .zip(&b.coefs)
-                    .all(|(p, q)| p.0 == q.0 && (p.1 - q.1).abs() <= 1e-9)
-        });
+        let mut cuts = separate(base, &prep, &x, options);
         if cuts.is_empty() {
             break;
         }
