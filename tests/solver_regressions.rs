@@ -205,7 +205,12 @@ fn a_ray_that_leaves_a_row_by_round_off_is_cleaned_not_passed() {
         Some(vec![0.0, 1.0])
     );
     assert_eq!(improving_ray(&p, &[-1e-3, 1.0], &[], &free), None);
-    let sol = Clarabel.solve(&p, &SolveOptions::default()).unwrap();
+    // Clarabel takes continuous programs: the integers are fixed, so they can be dropped.
+    let mut continuous = p.clone();
+    continuous.integers.clear();
+    let sol = Clarabel
+        .solve(&continuous, &SolveOptions::default())
+        .unwrap();
     assert_eq!(sol.status, Status::Unbounded);
     assert!(sol.ray[0] >= 0.0 && sol.ray[1] > 0.0, "{:?}", sol.ray);
 }
@@ -318,12 +323,11 @@ fn a_column_scaled_by_1e_minus_9_stays_unbounded() {
     // d1 >= 0 and (d3, -d3, 2 d0) in the cone, so d0 = 0, d3 >= 0, d2 = -1e9 d1 and the
     // objective 1e-9 d2 = -d1 < 0 needs d1 > 0 (an integer entry, so integral).
     let d = &sol.ray;
-    if !d.is_empty() {
-        assert_eq!(d[0], 0.0);
-        assert!(d[1] >= 1.0 && d[1].fract() == 0.0, "{d:?}");
-        assert!((d[2] + 1e9 * d[1]).abs() <= 1e-6 * d[2].abs(), "{d:?}");
-        assert!(d[3] >= 0.0 && 2.0 * d[1] - d[3] >= -1e-6 * d[1], "{d:?}");
-    }
+    assert_eq!(d.len(), 4, "an unbounded answer carries its ray");
+    assert_eq!(d[0], 0.0);
+    assert!(d[1] >= 1.0 && d[1].fract() == 0.0, "{d:?}");
+    assert!((d[2] + 1e9 * d[1]).abs() <= 1e-6 * d[2].abs(), "{d:?}");
+    assert!(d[3] >= 0.0 && 2.0 * d[1] - d[3] >= -1e-6 * d[1], "{d:?}");
 }
 
 /// Found by tests/solver_fuzz.rs (the long run's one failure): a random program with the
@@ -337,28 +341,7 @@ fn a_column_scaled_by_1e_minus_9_stays_unbounded() {
 /// of its dual point confirms it.
 #[test]
 fn a_coefficient_of_1e15_does_not_prove_a_wrong_bound() {
-    let mut p = read(
-        "VER\n3\nOBJSENSE\nMAX\nVAR\n4 1\nF 4\nINT\n2\n2\n3\nCON\n14 3\nL+ 10\nQ 2\nQ 2\n\
-         OBJACOORD\n3\n0 3.0\n1 -0.1\n3 2.0\nACOORD\n19\n0 0 -1.0\n0 2 3.0\n0 3 -2.0\n\
-         1 2 1e15\n1 3 -1.0\n2 0 1.0\n3 0 -1.0\n4 1 0.1\n5 1 -0.1\n6 2 1.0\n7 2 -1.0\n\
-         8 3 1.0\n9 3 -1.0\n10 0 1.0\n10 1 -0.30000000000000004\n11 1 -0.2\n11 3 2.0\n12 3 3.0\n13 2 1.0\n\
-         BCOORD\n11\n0 5.0\n1 2.5\n2 4.0\n3 4.0\n4 4.0\n5 4.0\n7 1.0\n9 1.0\n11 -1.0\n\
-         12 2.0\n13 -2.0\n",
-    );
-    // The stored minimisation is -(3 x0 - 0.1 x1 + 2 x3) + 1/2 x'Px with 1/2 x'Px =
-    // 4 (x2 - x3)^2 (upper triangle of P).
-    assert_eq!(p.objective_sign, -1.0);
-    p.p =
-        riskcone::dsl::CscMatrix::from_triplets(4, 4, vec![(2, 2, 8.0), (2, 3, -8.0), (3, 3, 8.0)]);
-    // As the fuzzer's program had them: rows 2-3, 6-7 and 8-9 are the bounds of x0, x2, x3.
-    for (j, lower, upper) in [(0, 2, 3), (2, 6, 7), (3, 8, 9)] {
-        p.bound_rows[j] = riskcone::dsl::program::BoundRows {
-            lower: Some(lower),
-            upper: Some(upper),
-        };
-        p.variables[j].lower = -p.b[lower];
-        p.variables[j].upper = p.b[upper];
-    }
+    let p = coefficient_of_1e15();
     let x = [4.0, -40.0, 1.0, 1.0];
     let rows = p.a.rows();
     let s: Vec<f64> = (0..p.m())
@@ -386,6 +369,86 @@ fn a_coefficient_of_1e15_does_not_prove_a_wrong_bound() {
             sol.objective
         );
     }
+}
+
+/// The program above with both integers fixed at 1 (the assignment whose node relaxation
+/// Clarabel called `Solved` at 17.95 inside branch and bound), given to the `Clarabel` backend
+/// itself and to `Enumerate`, which solves each assignment with it. Both are the references of
+/// the property tests and the fuzzer, and the backend now applies branch and bound's rule for
+/// badly scaled programs too (a `Solved` claim counts only as far as its certified bound). On
+/// this program Clarabel stops short of `Solved` either way (`almost_optimal` 17.99997, bound
+/// 289), so the test holds the answer to the hand optimum rather than showing the rule: by
+/// hand, as above, `x0 <= 4` and `x1 >= -40` give `3 x0 - 0.1 x1 + 2 <= 18`, attained at
+/// `x = (4, -40, 1, 1)`; `optimal` is allowed only for 18, and no bound may lie below 18.
+#[test]
+fn the_clarabel_backend_does_not_trust_solved_next_to_a_1e15_entry() {
+    let mut p = coefficient_of_1e15();
+    for j in [2, 3] {
+        let rows = p.bound_rows[j];
+        let (lower, upper) = (rows.lower.unwrap(), rows.upper.unwrap());
+        p.b[lower] = -1.0;
+        p.b[upper] = 1.0;
+        p.variables[j].lower = 1.0;
+        p.variables[j].upper = 1.0;
+    }
+    // Clarabel takes continuous programs: the integers are fixed, so they can be dropped.
+    let mut continuous = p.clone();
+    continuous.integers.clear();
+    let sol = Clarabel
+        .solve(&continuous, &SolveOptions::default())
+        .unwrap();
+    assert!(
+        !matches!(sol.status, Status::Infeasible | Status::Unbounded),
+        "{:?}",
+        sol.status
+    );
+    if let Some(bound) = sol.bound {
+        assert!(bound >= 18.0 - 1e-6, "{:?} {bound}", sol.status);
+    }
+    if sol.status == Status::Optimal {
+        assert!(
+            (sol.objective.unwrap() - 18.0).abs() < 1e-5,
+            "{:?}",
+            sol.objective
+        );
+    }
+    let all = Enumerate::default()
+        .solve(&p, &SolveOptions::default())
+        .unwrap();
+    if all.status == Status::Optimal {
+        assert!(
+            (all.objective.unwrap() - 18.0).abs() < 1e-5,
+            "{:?}",
+            all.objective
+        );
+    }
+}
+
+/// The program of the two tests above.
+fn coefficient_of_1e15() -> riskcone::dsl::ConeProgram {
+    let mut p = read(
+        "VER\n3\nOBJSENSE\nMAX\nVAR\n4 1\nF 4\nINT\n2\n2\n3\nCON\n14 3\nL+ 10\nQ 2\nQ 2\n\
+         OBJACOORD\n3\n0 3.0\n1 -0.1\n3 2.0\nACOORD\n19\n0 0 -1.0\n0 2 3.0\n0 3 -2.0\n\
+         1 2 1e15\n1 3 -1.0\n2 0 1.0\n3 0 -1.0\n4 1 0.1\n5 1 -0.1\n6 2 1.0\n7 2 -1.0\n\
+         8 3 1.0\n9 3 -1.0\n10 0 1.0\n10 1 -0.30000000000000004\n11 1 -0.2\n11 3 2.0\n12 3 3.0\n13 2 1.0\n\
+         BCOORD\n11\n0 5.0\n1 2.5\n2 4.0\n3 4.0\n4 4.0\n5 4.0\n7 1.0\n9 1.0\n11 -1.0\n\
+         12 2.0\n13 -2.0\n",
+    );
+    // The stored minimisation is -(3 x0 - 0.1 x1 + 2 x3) + 1/2 x'Px with 1/2 x'Px =
+    // 4 (x2 - x3)^2 (upper triangle of P).
+    assert_eq!(p.objective_sign, -1.0);
+    p.p =
+        riskcone::dsl::CscMatrix::from_triplets(4, 4, vec![(2, 2, 8.0), (2, 3, -8.0), (3, 3, 8.0)]);
+    // As the fuzzer's program had them: rows 2-3, 6-7 and 8-9 are the bounds of x0, x2, x3.
+    for (j, lower, upper) in [(0, 2, 3), (2, 6, 7), (3, 8, 9)] {
+        p.bound_rows[j] = riskcone::dsl::program::BoundRows {
+            lower: Some(lower),
+            upper: Some(upper),
+        };
+        p.variables[j].lower = -p.b[lower];
+        p.variables[j].upper = p.b[upper];
+    }
+    p
 }
 
 /// Found by tests/solver_fuzz.rs: Pajarito's `pajtest_soc_unbounded` with the coefficient

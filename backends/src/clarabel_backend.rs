@@ -7,7 +7,10 @@
 //! Nothing Clarabel says is passed on unchecked (see [`certificate`](crate::certificate)):
 //! - [`Status::Optimal`] only for a point that passes the point check on the program as given,
 //!   with a bound from Clarabel's dual point (certified over the box that bound propagation
-//!   proves, or, at full accuracy, the smaller of Clarabel's primal and dual objectives);
+//!   proves, or, at full accuracy, the smaller of Clarabel's primal and dual objectives; not
+//!   on a program whose entries of `A` span more than
+//!   1e8 (`BADLY_SCALED`, as in branch and bound) within a row or column, where only the
+//!   certified bound counts);
 //! - [`Status::Infeasible`] only with a Farkas certificate that passes
 //!   [`crate::certificate::certifies_infeasible`], or when bound
 //!   propagation proves it;
@@ -24,6 +27,7 @@
 //! passes, the answer is [`Status::NumericalError`] (with the best checked point, if any).
 //! A program without variables is decided without a solve.
 
+use crate::bnb::prepare::{line_range, BADLY_SCALED};
 use crate::bnb::propagate::proven_box;
 use crate::certificate::{
     certifies_infeasible, dual_bound, improving_ray, point_violation, repair_ray, VariableBox,
@@ -252,7 +256,12 @@ fn verdict(
         | SolverStatus::InsufficientProgress
         | SolverStatus::NumericalError => {
             let x = x.to_vec();
-            let full = sol.status == SolverStatus::Solved;
+            // On a badly scaled program a `Solved` claim counts only as far as the certified
+            // bound of its dual point confirms it, as in branch and bound (`Prepared::
+            // badly_scaled`): next to a 1e15 entry Clarabel called a feasible point 0.05 off
+            // the optimum `Solved`. The feasibility and recession problems only need a point.
+            let full = sol.status == SolverStatus::Solved
+                && (mode != Mode::Program || line_range(program, scales) <= BADLY_SCALED);
             let certified = dual_bound(program, &x, &sol.z, bounds);
             // At full accuracy Clarabel's own objectives are trusted to its gap tolerance.
             let trusted = if full {

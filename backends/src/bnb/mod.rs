@@ -123,7 +123,7 @@ mod heuristic;
 mod log;
 mod node;
 mod objective;
-mod prepare;
+pub(crate) mod prepare;
 mod presolve;
 pub(crate) mod propagate;
 mod pseudocost;

@@ -73,7 +73,7 @@ pub const BADLY_SCALED: f64 = 1e8;
 
 /// Largest ratio of largest over smallest nonzero `|A_ij s_j|` within one row and within one
 /// column (1 without nonzeros).
-fn line_range(program: &ConeProgram, scales: Option<&[f64]>) -> f64 {
+pub(crate) fn line_range(program: &ConeProgram, scales: Option<&[f64]>) -> f64 {
     let a = &program.a;
     let m = program.m();
     let mut row_lo = vec![f64::INFINITY; m];
