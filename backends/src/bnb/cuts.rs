@@ -18,7 +18,10 @@
 //! holds for every point of the row's mixed-integer set (Nemhauser and Wolsey, *Integer and
 //! Combinatorial Optimization*, II.1.7; Marchand and Wolsey 2001, the c-MIR). A cut is kept
 //! when it is violated at the point by more than [`MIN_EFFICACY`] of its coefficients' norm;
-//! its right-hand side is moved outwards by [`PAD`] of its magnitudes (floating point).
+//! its right-hand side is moved outwards by [`PAD`] of its magnitudes (floating point). The
+//! rounding of the shifted side (and of an aggregation, over the root box) is bounded: the MIR
+//! is taken of the side moved out by that bound, and a divisor whose `f0` the bound could move
+//! across an integer (or a bound above 1e-6 of it) is not used.
 //! Only cuts over integer columns (and continuous columns that an equality makes integral,
 //! `implied_integers`) are kept, at most as long as the longest row; rows may be aggregated
 //! with other rows and the cones' tangents first to remove continuous columns and general
@@ -106,7 +109,26 @@ pub(crate) fn mir(
     upper: &[f64],
     x: &[f64],
 ) -> Option<Cut> {
+    mir_inexact(row, beta, 0.0, integer, lower, upper, x)
+}
+
+/// [`mir`] of a row known only up to `beta_err`: `a'x <= beta + beta_err` holds at every
+/// feasible point (an aggregated row's rounding, [`aggregated_mir`]).
+fn mir_inexact(
+    row: &[(usize, f64)],
+    beta: f64,
+    beta_err: f64,
+    integer: &[bool],
+    lower: &[f64],
+    upper: &[f64],
+    x: &[f64],
+) -> Option<Cut> {
     let mut beta = beta;
+    // Every magnitude that goes into the shifted `beta`: its rounding error is at most about
+    // `(terms + 1) u` of their sum (`u = EPSILON / 2`, one rounding per product and per
+    // subtraction; `(terms + 2) EPSILON` is taken), which may be far above `|beta|` when the
+    // terms cancel (1e15 coefficients at 1e12 bounds).
+    let mut magnitude = beta.abs();
     let mut cols = Vec::with_capacity(row.len());
     for &(j, a) in row {
         if a == 0.0 {
@@ -129,6 +151,7 @@ pub(crate) fn mir(
         };
         let (bound, sign) = if from_lower { (l, 1.0) } else { (u, -1.0) };
         beta -= a * bound;
+        magnitude += (a * bound).abs();
         cols.push(Shifted {
             column: j,
             integer: integer[j],
@@ -139,6 +162,10 @@ pub(crate) fn mir(
         });
     }
     if !beta.is_finite() || !cols.iter().any(|c| c.integer) {
+        return None;
+    }
+    let beta_err = beta_err + (cols.len() as f64 + 2.0) * f64::EPSILON * magnitude;
+    if !beta_err.is_finite() {
         return None;
     }
     let mut deltas: Vec<f64> = Vec::new();
@@ -153,7 +180,7 @@ pub(crate) fn mir(
     }
     let mut best: Option<(Cut, f64)> = None;
     let try_delta = |delta: f64, best: &mut Option<(Cut, f64)>| {
-        if let Some(cut) = mir_with(&cols, beta, delta, x) {
+        if let Some(cut) = mir_with(&cols, beta, beta_err, delta, x) {
             if best.as_ref().map_or(true, |b| cut.efficacy > b.0.efficacy) {
                 *best = Some((cut, delta));
             }
@@ -171,13 +198,23 @@ pub(crate) fn mir(
     best.map(|b| b.0).filter(|c| c.efficacy > MIN_EFFICACY)
 }
 
-/// The MIR cut of the shifted row for divisor `delta`, in the original columns.
-fn mir_with(cols: &[Shifted], beta: f64, delta: f64, x: &[f64]) -> Option<Cut> {
+/// The MIR cut of the shifted row for divisor `delta`, in the original columns; the exact
+/// shifted side lies within `beta_err` of `beta`.
+fn mir_with(cols: &[Shifted], beta: f64, beta_err: f64, delta: f64, x: &[f64]) -> Option<Cut> {
     let b = beta / delta;
-    let f0 = frac(b);
-    if !(F0_MIN..=1.0 - F0_MIN).contains(&f0) {
+    // The exact `b` lies within `err` of the computed one (the division's rounding too).
+    let err = beta_err / delta + 2.0 * f64::EPSILON * b.abs();
+    if !(err <= 1e-6) {
         return None;
     }
+    // With `f0` at least `err` inside `[F0_MIN, 1 - F0_MIN]`, `floor` is the same for every
+    // `b` within `err`; the MIR is that of the side `b + err` (a valid side, at least the
+    // exact one), whose fraction is `frac(b) + err` (`b - floor(b)` is exact).
+    let f0 = frac(b);
+    if f0 < F0_MIN + err || f0 > 1.0 - F0_MIN - err {
+        return None;
+    }
+    let f0 = f0 + err;
     let mut rhs = b.floor();
     let mut coefs = Vec::with_capacity(cols.len());
     let mut scale = 0.0f64;
@@ -391,7 +428,12 @@ fn aggregated_mir(
     slack: &[f64],
     eliminate: &[bool],
 ) -> Option<Cut> {
-    let (mut row, mut beta) = rows[start].clone();
+    let (row, mut beta) = rows[start].clone();
+    // Sorted by column, for the look-ups below.
+    let mut row = merge(row);
+    // What the rounding of the aggregations may have moved the row by over the root box:
+    // `row'x <= beta + beta_err` holds at every feasible point.
+    let mut beta_err = 0.0f64;
     let mut used = vec![start];
     let mut best = mir(&row, beta, integer, lower, upper, x);
     for _ in 0..MAX_AGGREGATIONS {
@@ -418,14 +460,39 @@ fn aggregated_mir(
             .min_by(|p, q| slack[p.0].total_cmp(&slack[q.0]));
         let Some((q, lambda)) = other else { break };
         used.push(q);
-        let mut entries = row;
+        let mut entries = row.clone();
         entries.extend(rows[q].0.iter().map(|&(k, v)| (k, lambda * v)));
         entries.push((j, 0.0));
-        row = merge(entries);
-        // The column cancels up to rounding: drop what is left of it.
+        let merged = merge(entries);
+        // Rounding of this step: a coefficient `fl(a + fl(lambda v))` is within
+        // `EPSILON (|a| + |lambda v|)` of the exact one, which moves the row by at most that
+        // times `max(|l_k|, |u_k|)` over the box; the side likewise. Column `j` cancels up to
+        // rounding and what is left of it is dropped: its whole exact leftover (the computed
+        // one and the rounding) is accounted the same way. Over an unbounded column nothing
+        // bounds the error: the aggregation stops.
+        let reach = |k: usize| lower[k].abs().max(upper[k].abs());
+        let coef = |r: &[(usize, f64)], k: usize| {
+            r.binary_search_by_key(&k, |e| e.0).map_or(0.0, |i| r[i].1)
+        };
+        let mut step_err = f64::EPSILON * (beta.abs() + (lambda * rows[q].1).abs());
+        for &(k, v) in &rows[q].0 {
+            let mut e = f64::EPSILON * (coef(&row, k).abs() + (lambda * v).abs());
+            if k == j {
+                e += coef(&merged, j).abs();
+            }
+            if e != 0.0 {
+                step_err += e * reach(k);
+            }
+        }
+        // Summing the bounds rounds too: a relative 1e-12 covers it.
+        beta_err = (beta_err + step_err) * (1.0 + 1e-12);
+        if !beta_err.is_finite() {
+            break;
+        }
+        row = merged;
         row.retain(|e| e.0 != j);
         beta += lambda * rows[q].1;
-        if let Some(c) = mir(&row, beta, integer, lower, upper, x) {
+        if let Some(c) = mir_inexact(&row, beta, beta_err, integer, lower, upper, x) {
             if best.as_ref().map_or(true, |b| c.efficacy > b.efficacy) {
                 best = Some(c);
             }
@@ -434,13 +501,35 @@ fn aggregated_mir(
     best
 }
 
+/// The label of the statement that [`append_cuts`] records for the cut rows.
+pub(crate) const CUT_STATEMENT: &str = "branch-and-bound root cuts";
+
+/// The display role of each cut row.
+pub(crate) const CUT_ROLE: &str = "MIR cut";
+
+/// Which rows of `program` are root cuts that [`append_cuts`] added (their statement and
+/// role are those it records), as opposed to the user's rows.
+pub(crate) fn cut_rows(program: &ConeProgram) -> Vec<bool> {
+    program
+        .rows
+        .iter()
+        .map(|o| {
+            o.tags.role.as_deref() == Some(CUT_ROLE)
+                && program
+                    .statements
+                    .get(o.statement)
+                    .is_some_and(|s| s.label == CUT_STATEMENT)
+        })
+        .collect()
+}
+
 /// `program` with `cuts` appended as a nonnegative block of rows.
 fn append_cuts(program: &ConeProgram, cuts: &[Cut]) -> ConeProgram {
     let mut out = program.clone();
     let m = program.m();
     let statement = out.statements.len();
     out.statements.push(StatementInfo {
-        label: "branch-and-bound root cuts".into(),
+        label: CUT_STATEMENT.into(),
         kind: StatementKind::Constraint,
     });
     let mut triplets: Vec<(usize, usize, f64)> = program.a.triplets().collect();
@@ -453,7 +542,7 @@ fn append_cuts(program: &ConeProgram, cuts: &[Cut]) -> ConeProgram {
             statement,
             index: i,
             tags: RowTags {
-                role: Some("MIR cut".into()),
+                role: Some(CUT_ROLE.into()),
                 ..RowTags::default()
             },
         });
@@ -633,8 +722,9 @@ pub(crate) fn root_cuts<S: Relaxation>(
     }
     // Cuts the last accepted round's point leaves slack are dropped: on a convex relaxation
     // that point stays optimal without them, so the root bound is the same, and each node
-    // solves a smaller system (tls4: 37 of 126 cuts bind; with all 126 the search made 7,025
-    // nodes in 60 s and did not finish, with the 37 it finished in 12,552 nodes and 32 s).
+    // solves a smaller system (tls4: 34 of 132 cuts bind, and with them the search finishes
+    // in 11,327 nodes and 27 s; with all of them it made 7,025 nodes in 60 s and did not
+    // finish, measured when 37 of 126 bound).
     if let (Some(_), Some((list, x))) = (&out.program, &accepted) {
         let binding: Vec<Cut> = list
             .iter()
@@ -733,6 +823,29 @@ mod tests {
     }
 
     #[test]
+    fn cut_rows_do_not_make_the_program_badly_scaled() {
+        // A cut row spanning 1e9 (beyond BADLY_SCALED) beside the user's rows (entries 1
+        // and 2): the user's program decides the scaling, so it stays well scaled; the same
+        // row as the user's makes it badly scaled.
+        let p = small_integer_program();
+        let cut = Cut {
+            coefs: vec![(0, 1.0), (1, 1e-9)],
+            rhs: 10.0,
+            efficacy: 0.0,
+        };
+        let with_cut = append_cuts(&p, &[cut]);
+        assert_eq!(cut_rows(&with_cut).iter().filter(|&&c| c).count(), 1);
+        let prep = |q: &ConeProgram| prepare(q, 1e-6).unwrap().expect("feasible").badly_scaled;
+        assert!(!prep(&p));
+        assert!(!prep(&with_cut));
+        let mut as_users = with_cut.clone();
+        if let Some(o) = as_users.rows.last_mut() {
+            o.tags.role = None;
+        }
+        assert!(prep(&as_users));
+    }
+
+    #[test]
     fn squared_integers_are_implied_integers_and_tangents_hold_on_the_cone() {
         // v = 1 + 3 z1 + 8 z2 (z binary: v in {1, 4, 9, 12}, integral by hand); y, free in
         // an inequality only, stays continuous. The cone (t, y, v) has t >= ||(y, v)||.
@@ -802,10 +915,32 @@ mod tests {
     }
 
     #[test]
+    fn mir_accounts_for_the_rounding_of_a_cancelling_side() {
+        // 1.5 z + 1e16 y <= beta with y >= y_l = 1 + 10 / 2^40 and z in 0..=6: the shifted
+        // side beta - 1e16 y_l is 4.5298... exactly, but 1e16 y_l rounds up by 0.53 (an ulp
+        // there is 2), so it is computed as 4: floor(4 / 1.5) = 2 would cut off z = 3 at
+        // y = y_l, which is feasible (checked below in integers, in units of 2^-40).
+        let y_l = 1.0 + 10.0 / 2f64.powi(40);
+        let beta = 1e16 * y_l + 4.0;
+        let scaled = |v: f64| (v * 2f64.powi(40)) as i128;
+        assert_eq!(scaled(y_l), (1i128 << 40) + 10);
+        assert!(9 * (1i128 << 39) + 10_000_000_000_000_000 * scaled(y_l) <= scaled(beta));
+        let row = [(0, 1.5), (1, 1e16)];
+        // z = 2.6 is nearer its lower bound: the shift keeps z and moves y to y_l.
+        let (l, u) = ([0.0, y_l], [6.0, y_l + 1.0]);
+        let cut = mir(&row, beta, &[true, false], &l, &u, &[2.6, y_l]);
+        if let Some(cut) = cut {
+            let lhs: f64 = cut.coefs.iter().map(|&(j, a)| a * [3.0, y_l][j]).sum();
+            assert!(lhs <= cut.rhs, "{cut:?} cuts off z = 3");
+        }
+    }
+
+    #[test]
     fn mir_cuts_hold_on_every_integer_point_of_random_rows() {
         // Rows a'z + c y <= beta with three integers in 0..=3 and one continuous y in [0, 2]:
-        // the cut must hold at every integer point with the best y for it (the smallest y
-        // when c > 0 and the row binds, checked over a grid of y).
+        // the cut must hold at every integer point z and every y feasible with it. The cut
+        // is linear in y, so its worst case is at an end of y's feasible range: 0, 2, or
+        // the exact end (beta - a'z) / c clipped to [0, 2]; a grid of y is checked too.
         let mut seed = 12345u64;
         let mut next = || {
             seed = seed
@@ -827,10 +962,15 @@ mod tests {
             for z0 in 0..=3 {
                 for z1 in 0..=3 {
                     for z2 in 0..=3 {
-                        for yk in 0..=20 {
-                            let p = [z0 as f64, z1 as f64, z2 as f64, yk as f64 * 0.1];
+                        let z = [z0 as f64, z1 as f64, z2 as f64];
+                        let az: f64 = row[..3].iter().map(|&(j, a)| a * z[j]).sum();
+                        let end = ((beta - az) / row[3].1).clamp(0.0, 2.0);
+                        let grid = (0..=20).map(|yk| yk as f64 * 0.1);
+                        for y in grid.chain([end]) {
+                            let p = [z[0], z[1], z[2], y];
                             let act: f64 = row.iter().map(|&(j, a)| a * p[j]).sum();
-                            if act <= beta {
+                            // The exact end may miss the row by a rounding.
+                            if act <= beta + 1e-12 * beta.abs().max(1.0) {
                                 let lhs: f64 = cut.coefs.iter().map(|&(j, a)| a * p[j]).sum();
                                 assert!(lhs <= cut.rhs + 1e-9, "{row:?} {beta} {cut:?} {p:?}");
                             }
@@ -899,25 +1039,36 @@ mod tests {
         m.compile().unwrap()
     }
 
-    proptest::proptest! {
-        #![proptest_config(proptest::test_runner::Config {
+    /// Root cuts cut off no integer point of the program: enumeration (which never sees
+    /// the cuts' derivation) finds the same optimum with and without the cut rows, and its
+    /// optimal point satisfies every cut. Programs whose rounds keep no cut prove nothing:
+    /// enough of the cases must keep cuts (counted after the run).
+    #[test]
+    fn root_cuts_keep_the_enumerated_optimum() {
+        use proptest::test_runner::{Config, RngSeed, TestRunner};
+        let mut runner = TestRunner::new(Config {
             cases: 1500,
-            rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_c075),
+            rng_seed: RngSeed::Fixed(0x5eed_c075),
             failure_persistence: None,
-            ..Default::default()
-        })]
-        /// Root cuts cut off no integer point of the program: enumeration (which never sees
-        /// the cuts' derivation) finds the same optimum with and without the cut rows, and
-        /// its optimal point satisfies every cut.
-        #[test]
-        fn root_cuts_keep_the_enumerated_optimum(
-            sizes in (1usize..=2, 1usize..=5, 0usize..=2),
-            numbers in proptest::collection::vec(-3i8..=3, 40..=80),
-        ) {
+            ..Config::default()
+        });
+        let with_cut_rows = std::cell::Cell::new(0usize);
+        let strategy = (
+            (1usize..=2, 1usize..=5, 0usize..=2),
+            proptest::collection::vec(-3i8..=3, 40..=80),
+        );
+        let result = runner.run(&strategy, |(sizes, numbers)| {
             let p = random_program(sizes, &numbers);
-            let o = SolveOptions { rel_gap: 1e-9, abs_gap: 1e-9, ..SolveOptions::default() };
+            let o = SolveOptions {
+                rel_gap: 1e-9,
+                abs_gap: 1e-9,
+                ..SolveOptions::default()
+            };
             let rounds = root_cuts(&ClarabelRelaxation::default(), &p, &o, None).unwrap();
-            let Some(cut) = rounds.program else { return Ok(()) };
+            let Some(cut) = rounds.program else {
+                return Ok(());
+            };
+            with_cut_rows.set(with_cut_rows.get() + 1);
             let all = crate::Enumerate::default().solve(&p, &o).unwrap();
             let with_cuts = crate::Enumerate::default().solve(&cut, &o).unwrap();
             proptest::prop_assert_eq!(all.status, with_cuts.status);
@@ -927,9 +1078,28 @@ mod tests {
                 let rows = cut.a.rows();
                 for (row, &rhs) in rows.iter().zip(&cut.b).skip(p.m()) {
                     let act: f64 = row.iter().map(|&(j, v)| v * all.x[j]).sum();
-                    proptest::prop_assert!(act <= rhs + 1e-7, "cut {:?} <= {} at {:?}", row, rhs, all.x);
+                    proptest::prop_assert!(
+                        act <= rhs + 1e-7,
+                        "cut {:?} <= {} at {:?}",
+                        row,
+                        rhs,
+                        all.x
+                    );
                 }
             }
+            Ok(())
+        });
+        if let Err(e) = result {
+            panic!("{e}");
         }
+        // 157 of the 1500 keep cuts (measured with this seed); a change that made the rounds
+        // keep far fewer would leave the property nearly untested.
+        const MIN_CASES_WITH_CUTS: usize = 100;
+        eprintln!("{} of 1500 programs kept root cuts", with_cut_rows.get());
+        assert!(
+            with_cut_rows.get() >= MIN_CASES_WITH_CUTS,
+            "only {} of 1500 programs kept root cuts",
+            with_cut_rows.get()
+        );
     }
 }

@@ -54,9 +54,9 @@ pub(crate) struct Prepared<'a> {
     /// ([`column_scales`](crate::scaling::column_scales) of `program`; `None`: none), under
     /// which the Clarabel relaxation solves and rays are checked.
     pub scales: Option<Vec<f64>>,
-    /// The entries of `A` (in the units of `scales`) within a row or a column span more than
-    /// [`BADLY_SCALED`]: a relaxation's `Solved` claim is then checked against its certified
-    /// bound ([`evaluate`](super::evaluate)).
+    /// The entries of `A` (in the units of `scales`, root cut rows left out) within a row or
+    /// a column span more than [`BADLY_SCALED`]: a relaxation's `Solved` claim is then
+    /// checked against its certified bound ([`evaluate`](super::evaluate)).
     pub badly_scaled: bool,
     /// The objective is its constant alone (`q = 0`, `P = 0`, as in the search for a feasible
     /// point after an unbounded root): every node is bounded by the constant.
@@ -72,8 +72,12 @@ pub(crate) struct Prepared<'a> {
 pub const BADLY_SCALED: f64 = 1e8;
 
 /// Largest ratio of largest over smallest nonzero `|A_ij s_j|` within one row and within one
-/// column (1 without nonzeros).
+/// column (1 without nonzeros), over the rows that are not root cuts
+/// ([`cut_rows`](super::cuts::cut_rows)): the user's program decides how well it is scaled.
+/// A cut is normalised to a largest coefficient of 1, with entries down to 1e-6: beside a
+/// column's entries near 1e3 it would span 1e9 and demote every node's `Solved` claim.
 fn line_range(program: &ConeProgram, scales: Option<&[f64]>) -> f64 {
+    let cut = super::cuts::cut_rows(program);
     let a = &program.a;
     let m = program.m();
     let mut row_lo = vec![f64::INFINITY; m];
@@ -84,7 +88,7 @@ fn line_range(program: &ConeProgram, scales: Option<&[f64]>) -> f64 {
         let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
         for idx in a.colptr[j]..a.colptr[j + 1] {
             let v = (a.nzval[idx] * s).abs();
-            if v > 0.0 && v.is_finite() {
+            if v > 0.0 && v.is_finite() && !cut.get(a.rowval[idx]).copied().unwrap_or(false) {
                 lo = lo.min(v);
                 hi = hi.max(v);
                 let r = a.rowval[idx];
