@@ -261,7 +261,7 @@ fn verdict(
             // badly_scaled`): next to a 1e15 entry Clarabel called a feasible point 0.05 off
             // the optimum `Solved`. The feasibility and recession problems only need a point.
             let full = sol.status == SolverStatus::Solved
-                && (mode != Mode::Program || line_range(program, scales) <= BADLY_SCALED);
+                && (mode != Mode::Program || line_range(program, scales, 0..0) <= BADLY_SCALED);
             let certified = dual_bound(program, &x, &sol.z, bounds);
             // At full accuracy Clarabel's own objectives are trusted to its gap tolerance.
             let trusted = if full {

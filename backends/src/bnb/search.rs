@@ -9,7 +9,7 @@ use super::heuristic::{initial_incumbent, Heuristics};
 use super::log::{LogRow, NodeLog};
 use super::node::{Node, OpenNodes};
 use super::objective::ObjectiveGrid;
-use super::prepare::{prepare, Prepared};
+use super::prepare::{line_range, prepare, Prepared, BADLY_SCALED};
 use super::pseudocost::{Observation, PseudoCosts};
 use super::relaxation::{Relaxation, RelaxationProblem};
 use crate::clarabel_backend::{check_program, without_variables};
@@ -332,7 +332,7 @@ fn run<S: Relaxation>(
         );
     }
     let relaxed = cut_rounds.program.as_ref().unwrap_or(original);
-    let prep: Prepared<'_> = match prepare(relaxed, options.int_tol)? {
+    let mut prep: Prepared<'_> = match prepare(relaxed, options.int_tol)? {
         Some(p) => p,
         None => {
             let stats = SolveStats {
@@ -342,6 +342,13 @@ fn run<S: Relaxation>(
             return Ok((Solution::without_point(Status::Infeasible, stats), None));
         }
     };
+    if cut_rounds.program.is_some() {
+        // The user's rows decide how well the program is scaled, not the cut rows (which
+        // follow the original's rows; `prepare` appends its own after them).
+        let cuts = original.m()..relaxed.m();
+        prep.badly_scaled =
+            line_range(prep.program.as_ref(), prep.scales.as_deref(), cuts) > BADLY_SCALED;
+    }
     let program = prep.program.as_ref();
     let sign = program.objective_sign;
     let branching = Branching::new(program, &prep, rule);
