@@ -707,7 +707,7 @@ pub(crate) fn root_cuts<S: Relaxation>(
     // Cuts the last accepted round's point leaves slack are dropped: on a convex relaxation
     // that point stays optimal without them, so the root bound is the same, and each node
     // solves a smaller system (tls4: 34 of 132 cuts bind, and with them the search finishes
-    // in 11,327 nodes and 27 s; with all of them it made 7,025 nodes in 60 s and did not
+    // in 12,116 nodes and 25 s; with all of them it made 7,025 nodes in 60 s and did not
     // finish, measured when 37 of 126 bound).
     if let (Some(_), Some((list, x))) = (&out.program, &accepted) {
         let binding: Vec<Cut> = list
