@@ -354,14 +354,22 @@ fn a_coefficient_of_1e15_does_not_prove_a_wrong_bound() {
     let sol = BranchAndBound::new()
         .solve(&p, &SolveOptions::default())
         .unwrap();
+    assert!(sol.bound.is_some(), "{:?}", sol.status);
+    holds_to_the_hand_optimum_18(&sol);
+}
+
+/// What an answer on the program of [`coefficient_of_1e15`] (optimum 18 by hand) may say: not
+/// infeasible or unbounded, no bound below 18 (a maximisation: the bound may not lie below an
+/// attained value), and `optimal` only for 18.
+fn holds_to_the_hand_optimum_18(sol: &riskcone::backends::Solution) {
     assert!(
         !matches!(sol.status, Status::Infeasible | Status::Unbounded),
         "{:?}",
         sol.status
     );
-    // A maximisation: the bound may not lie below an attained value.
-    let bound = sol.bound.expect("a bound");
-    assert!(bound >= 18.0 - 1e-6, "{:?} {bound}", sol.status);
+    if let Some(bound) = sol.bound {
+        assert!(bound >= 18.0 - 1e-6, "{:?} {bound}", sol.status);
+    }
     if sol.status == Status::Optimal {
         assert!(
             (sol.objective.unwrap() - 18.0).abs() < 1e-5,
@@ -397,31 +405,11 @@ fn the_clarabel_backend_does_not_trust_solved_next_to_a_1e15_entry() {
     let sol = Clarabel
         .solve(&continuous, &SolveOptions::default())
         .unwrap();
-    assert!(
-        !matches!(sol.status, Status::Infeasible | Status::Unbounded),
-        "{:?}",
-        sol.status
-    );
-    if let Some(bound) = sol.bound {
-        assert!(bound >= 18.0 - 1e-6, "{:?} {bound}", sol.status);
-    }
-    if sol.status == Status::Optimal {
-        assert!(
-            (sol.objective.unwrap() - 18.0).abs() < 1e-5,
-            "{:?}",
-            sol.objective
-        );
-    }
+    holds_to_the_hand_optimum_18(&sol);
     let all = Enumerate::default()
         .solve(&p, &SolveOptions::default())
         .unwrap();
-    if all.status == Status::Optimal {
-        assert!(
-            (all.objective.unwrap() - 18.0).abs() < 1e-5,
-            "{:?}",
-            all.objective
-        );
-    }
+    holds_to_the_hand_optimum_18(&all);
 }
 
 /// The program of the two tests above.
