@@ -23,7 +23,7 @@ use crate::clarabel_backend::{
     clarabel_settings, retry_settings, to_clarabel_cones, to_clarabel_csc,
 };
 use crate::error::SolverError;
-use crate::scaling::{column_scales, scaled_program, unscale};
+use crate::scaling::{scaled_program, unscale};
 use crate::solver::SolveOptions;
 use clarabel::algebra::CscMatrix as ClCsc;
 use clarabel::solver::{
@@ -197,17 +197,7 @@ impl Relaxation for ClarabelRelaxation {
         if let Some(tune) = self.tune {
             tune(&mut settings);
         }
-        // Integer columns keep their units: their bound rows are written in them.
-        let mut integer = vec![false; problem.program.n];
-        for r in problem.rows {
-            integer[r.column] = true;
-        }
-        for &j in &problem.program.integers {
-            if let Some(v) = integer.get_mut(j) {
-                *v = true;
-            }
-        }
-        let scales = column_scales(problem.program, &integer);
+        let scales = problem.scales.map(<[f64]>::to_vec);
         let program = match &scales {
             Some(s) => scaled_program(problem.program, s),
             None => problem.program.clone(),
@@ -474,6 +464,7 @@ mod tests {
             rows: &rows,
             lower: &[0.0],
             upper: &[3.0],
+            scales: None,
         };
         ClarabelRelaxation::default()
             .setup(&problem, &SolveOptions::default(), None)

@@ -664,6 +664,7 @@ pub(crate) fn root_cuts<S: Relaxation>(
             rows: &prep.rows,
             lower: &prep.lower,
             upper: &prep.upper,
+            scales: prep.scales.as_deref(),
         };
         let mut session = relaxation.setup(&problem, options, deadline)?;
         let r = session.solve(&prep.lower, &prep.upper);

@@ -363,6 +363,7 @@ pub(super) mod tests {
             rows: &prep.rows,
             lower: &prep.lower,
             upper: &prep.upper,
+            scales: prep.scales.as_deref(),
         };
         let session = ClarabelRelaxation::default()
             .setup(&problem, &options, None)

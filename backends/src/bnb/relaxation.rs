@@ -42,6 +42,11 @@ pub struct RelaxationProblem<'a> {
     pub lower: &'a [f64],
     /// Upper bound of integer `k` at the root (`+inf`: no row).
     pub upper: &'a [f64],
+    /// Factors of the continuous columns in extreme units under which to solve
+    /// ([`column_scales`](crate::scaling::column_scales) of `program`, as branch and bound's
+    /// preparation computed them; `None`: the program's own units). The search checks rays in
+    /// these same units, so a session must not derive its own.
+    pub scales: Option<&'a [f64]>,
 }
 
 /// How a node relaxation ended (what the solver claims; branch and bound checks it).

@@ -357,6 +357,7 @@ fn run<S: Relaxation>(
         rows: &prep.rows,
         lower: &prep.lower,
         upper: &prep.upper,
+        scales: prep.scales.as_deref(),
     };
     let new_worker = || {
         relaxation
