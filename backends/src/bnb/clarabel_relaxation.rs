@@ -3,7 +3,9 @@
 //! Clarabel's presolve is off and structural zeros are kept (`input_sparse_dropzeros(false)`),
 //! the two conditions under which `update_b` is allowed; an update keeps the equilibration and
 //! the symbolic factorisation of the KKT system, so a node costs only its interior-point
-//! iterations. A retry builds a fresh solver on the node's data with the settings of
+//! iterations. Node solves skip Clarabel's iterative refinement while the session's solves end
+//! cleanly, and fall back on it where they do not (`ClarabelSession::solve_node`). A retry
+//! builds a fresh solver on the node's data with the settings of
 //! [`retry_settings`](crate::clarabel_backend::retry_settings) (tighter tolerances; no
 //! equilibration; shorter steps and more iterations; stronger regularisation).
 //!
@@ -42,7 +44,7 @@ pub const KEPT_SOLVERS: usize = 8;
 ///
 /// ```
 /// use riskcone_backends::bnb::{BranchAndBound, ClarabelRelaxation};
-/// let quick = ClarabelRelaxation::tuned(|s| s.iterative_refinement_max_iter = 3);
+/// let quick = ClarabelRelaxation::tuned(|s| s.max_iter = 100);
 /// let solver = BranchAndBound::with_relaxation(quick);
 /// # let _ = solver;
 /// ```
@@ -103,7 +105,24 @@ pub struct ClarabelSession {
     mask: Vec<bool>,
     x: Vec<f64>,
     z: Vec<f64>,
+    /// Node solves without refinement so far, and how many of them did not end cleanly.
+    cheap_solves: u64,
+    unsettled: u64,
+    /// Whether every node solve refines from now on.
+    refine_all: bool,
 }
+
+/// The share of a session's cheap node solves that may end uncleanly before every node solve
+/// is refined: 2 %. On CBLIB, `robust_40_0` and `classical_40_0` cross it within their first
+/// nodes (104 of 249 and about 250 of 349 end `AlmostSolved` or worse without refinement),
+/// while `tls4` (4 of about 13,000) and `stolpe07-8.1flowc` (13 of about 2,000) keep the
+/// cheap solves; scene 1's planners have 0 or 1.
+pub const UNSETTLED_SHARE: f64 = 0.05;
+
+/// The fewest cheap solves [`UNSETTLED_SHARE`] is counted over (so the first nodes' stalls
+/// do not decide alone): 100, so a session refines everything from its third unsettled solve
+/// within its first 100.
+pub const UNSETTLED_WINDOW: u64 = 100;
 
 fn backend_error(message: impl std::fmt::Display) -> SolverError {
     SolverError::Backend {
@@ -113,24 +132,50 @@ fn backend_error(message: impl std::fmt::Display) -> SolverError {
 }
 
 /// Settings for node solves: the common options, presolve off (so `b` can be updated), quiet,
-/// the time limit left to the deadline callback.
+/// the time limit left to the deadline callback, and no iterative refinement of the KKT
+/// solves (see [`refined`] for when a node gets it).
 fn node_settings(options: &SolveOptions) -> Result<DefaultSettings<f64>, SolverError> {
     let mut settings = clarabel_settings(options, false)?;
     settings.verbose = false;
     settings.time_limit = f64::INFINITY;
     settings.max_threads = 1;
-    // One refinement step per KKT solve: on scene 1 the node solves take 8 % fewer
-    // instructions (callgrind) with the same optima; none at all saves 30 % but lost the 1e-6
-    // agreement with enumeration in backends/tests/bnb_vs_enumerate.rs.
-    settings.iterative_refinement_max_iter = 1;
-    // That step is skipped when the first solve's residual is already below 1e-10 relative
-    // (Clarabel's default asks 1e-13, so nearly every solve refined): 5-8 % fewer
-    // instructions on scene 1's four Big-M planners (callgrind), same trees, optima within
-    // 1e-8. A decade looser (1e-9) also passed bnb_vs_enumerate but grew CBLIB's estein5_A
-    // from 839 to 971 nodes; 1e-8 changed statuses in bnb_vs_enumerate.
-    settings.iterative_refinement_reltol = 1e-10;
-    settings.iterative_refinement_abstol = 1e-11;
+    // Refinement costs a residual (a product with the KKT matrix, computed even when no step
+    // follows) and often a second triangular solve per KKT solve: without it scene 1's four
+    // Big-M planners take 19-24 % less time with the same trees (`riskcone solve` on their
+    // exports). Clarabel's termination tests use the true residuals, so `Solved` means the
+    // same with or without it; what refinement buys is robustness, which `solve_node` asks
+    // for where a node stalls or the session's solves often end uncleanly.
+    settings.iterative_refinement_enable = false;
     Ok(settings)
+}
+
+/// `settings` with one refinement step per KKT solve, skipped when the first solve's
+/// residual is already below 1e-10 relative (Clarabel's default asks 1e-13).
+///
+/// This is what a node solve falls back on. As the node solves' only setting it cost scene
+/// 1's planners 19-24 % more than none; with none at all, CBLIB's `classical_40_0` stalled
+/// every few nodes (1,171 relaxations against 349, 5.1 s against 1.2 s) and
+/// `chainsing_1000_3` ended `numerical_error`. A decade looser than 1e-10 grew `estein5_A`
+/// from 839 to 971 nodes.
+fn refined(settings: &DefaultSettings<f64>) -> DefaultSettings<f64> {
+    let mut refined = settings.clone();
+    refined.iterative_refinement_enable = true;
+    refined.iterative_refinement_max_iter = 1;
+    refined.iterative_refinement_reltol = 1e-10;
+    refined.iterative_refinement_abstol = 1e-11;
+    refined
+}
+
+/// Whether a node solve ended cleanly enough to keep: solved, or infeasible (which branch and
+/// bound certifies from the dual point anyway), or stopped by the deadline.
+fn settled(status: SolverStatus) -> bool {
+    matches!(
+        status,
+        SolverStatus::Solved
+            | SolverStatus::PrimalInfeasible
+            | SolverStatus::MaxTime
+            | SolverStatus::CallbackTerminated
+    )
 }
 
 fn install_deadline(solver: &mut DefaultSolver<f64>, deadline: Option<Instant>) {
@@ -218,6 +263,9 @@ impl Relaxation for ClarabelRelaxation {
             mask: vec![true; 2 * problem.rows.len()],
             x: vec![0.0; program.n],
             z: vec![0.0; program.m()],
+            cheap_solves: 0,
+            unsettled: 0,
+            refine_all: false,
             program,
         };
         // The root's solver, set up now so that setup errors surface here.
@@ -370,6 +418,51 @@ impl ClarabelSession {
         s.solver.update_b(&update).map_err(backend_error)
     }
 
+    /// Solve the node the solver holds: cheaply (no refinement) while the session's solves
+    /// end cleanly; a node that stalls (iteration limit, insufficient progress, numerical
+    /// error) again with refinement; and every node with it once the solves that did not end
+    /// cleanly (`AlmostSolved` included) are more than [`UNSETTLED_SHARE`] of the session's
+    /// cheap solves, two at least.
+    fn solve_node(&mut self, solver: &mut DefaultSolver<f64>) -> NodeRelaxation {
+        let cheap = solver.settings().clone();
+        if self.refine_all {
+            // Only refinement differs, and it is mutable.
+            let _ = solver.update_settings(refined(&cheap));
+        }
+        solver.solve();
+        let mut r = read_result(solver, self.constant);
+        if !self.refine_all {
+            self.cheap_solves += 1;
+            if !settled(solver.solution.status) {
+                self.unsettled += 1;
+                let counted = self.cheap_solves.max(UNSETTLED_WINDOW) as f64;
+                if self.unsettled as f64 > UNSETTLED_SHARE * counted {
+                    self.refine_all = true;
+                }
+                // An `AlmostSolved` point is kept: branch and bound bounds it by its dual
+                // point's certified bound, as any inexact result. A stall is solved again.
+                let stalled = !matches!(
+                    solver.solution.status,
+                    SolverStatus::AlmostSolved
+                        | SolverStatus::AlmostPrimalInfeasible
+                        | SolverStatus::DualInfeasible
+                        | SolverStatus::AlmostDualInfeasible
+                );
+                if stalled && solver.update_settings(refined(&cheap)).is_ok() {
+                    solver.solve();
+                    let again = read_result(solver, self.constant);
+                    r = NodeRelaxation {
+                        iterations: r.iterations + again.iterations,
+                        ..again
+                    };
+                }
+            }
+        }
+        // The solvers a session keeps hold the cheap settings between solves.
+        let _ = solver.update_settings(cheap);
+        r
+    }
+
     /// Copy the point (in the user's units) and the (expanded) dual point of a finished
     /// solver; column scaling leaves the dual point as it is.
     fn keep_result(&mut self, solver: &DefaultSolver<f64>, full_row: &[usize]) {
@@ -394,17 +487,17 @@ impl RelaxationSession for ClarabelSession {
             return NodeRelaxation::without_point(RelaxStatus::Failed, 0, false);
         }
         let mut s = self.solvers.remove(i);
-        s.solver.solve();
-        let r = read_result(&s.solver, self.constant);
+        let r = self.solve_node(&mut s.solver);
         self.keep_result(&s.solver, &s.sub.full_row);
         self.solvers.insert(i, s);
         r
     }
 
     fn retry(&mut self, lower: &[f64], upper: &[f64], attempt: usize) -> Option<NodeRelaxation> {
-        let mut settings = retry_settings(&self.settings).into_iter().nth(attempt)?;
-        // A retry is after accuracy: Clarabel's own refinement tolerances, not the node
-        // solves' looser ones (see `node_settings`).
+        let base = refined(&self.settings);
+        let mut settings = retry_settings(&base).into_iter().nth(attempt)?;
+        // A retry is after accuracy: one refinement step per KKT solve, at Clarabel's own
+        // tolerances for it (see `node_settings` and `refined`).
         let defaults = DefaultSettings::<f64>::default();
         settings.iterative_refinement_reltol = defaults.iterative_refinement_reltol;
         settings.iterative_refinement_abstol = defaults.iterative_refinement_abstol;
@@ -508,6 +601,40 @@ mod tests {
         let again = a.solve(&[2.0], &[2.0]);
         assert_eq!(first, again);
         assert_eq!(x_first, a.x());
+    }
+
+    #[test]
+    fn clean_solves_stay_unrefined_and_stalls_are_solved_again_then_refine_everything() {
+        let base = model(0.0, 3.0);
+        let mut s = session(&base);
+        for (lo, hi) in [(0.0, 3.0), (2.0, 3.0), (1.0, 1.0)] {
+            assert_eq!(s.solve(&[lo], &[hi]).status, RelaxStatus::Solved);
+        }
+        assert_eq!((s.cheap_solves, s.unsettled, s.refine_all), (3, 0, false));
+        let held = s.solvers.iter().map(|m| m.solver.settings());
+        assert!(held.clone().all(|t| !t.iterative_refinement_enable));
+
+        // Three iterations are too few for this program: every solve stalls at the limit, is
+        // solved again with refinement (three more), and counts as unsettled.
+        let mut stalling = session(&base);
+        stalling.settings.max_iter = 3;
+        stalling.solvers.clear();
+        let window = UNSETTLED_WINDOW as f64 * UNSETTLED_SHARE;
+        let switch_at = window.floor() as u64 + 1;
+        for k in 1..=switch_at {
+            let r = stalling.solve(&[0.0], &[3.0]);
+            assert_eq!(r.status, RelaxStatus::Inexact);
+            assert_eq!(r.iterations, 6, "a cheap solve and its refined one");
+            assert_eq!(stalling.unsettled, k);
+            assert_eq!(stalling.refine_all, k == switch_at, "after {k} stalls");
+        }
+        // From now on one refined solve per node, and the solver still holds the cheap
+        // settings between solves.
+        let r = stalling.solve(&[0.0], &[3.0]);
+        assert_eq!(r.iterations, 3);
+        assert_eq!(stalling.cheap_solves, switch_at);
+        let held = stalling.solvers.iter().map(|m| m.solver.settings());
+        assert!(held.clone().all(|t| !t.iterative_refinement_enable));
     }
 
     #[test]
