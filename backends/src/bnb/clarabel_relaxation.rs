@@ -110,6 +110,8 @@ pub struct ClarabelSession {
     unsettled: u64,
     /// Whether every node solve refines from now on.
     refine_all: bool,
+    /// Whether the last solve was cheap and ended cleanly (so a retry of it counts).
+    last_cheap_settled: bool,
 }
 
 /// The share of a session's cheap node solves that may end uncleanly before every node solve
@@ -266,6 +268,7 @@ impl Relaxation for ClarabelRelaxation {
             cheap_solves: 0,
             unsettled: 0,
             refine_all: false,
+            last_cheap_settled: false,
             program,
         };
         // The root's solver, set up now so that setup errors surface here.
@@ -420,9 +423,9 @@ impl ClarabelSession {
 
     /// Solve the node the solver holds: cheaply (no refinement) while the session's solves
     /// end cleanly; a node that stalls (iteration limit, insufficient progress, numerical
-    /// error) again with refinement; and every node with it once the solves that did not end
-    /// cleanly (`AlmostSolved` included) are more than [`UNSETTLED_SHARE`] of the session's
-    /// cheap solves, two at least.
+    /// error) again with refinement; and every node with it once the cheap solves that did
+    /// not end cleanly (`AlmostSolved` included, and those branch and bound retried) are more
+    /// than [`UNSETTLED_SHARE`] of them, counted over at least [`UNSETTLED_WINDOW`].
     fn solve_node(&mut self, solver: &mut DefaultSolver<f64>) -> NodeRelaxation {
         let cheap = solver.settings().clone();
         if self.refine_all {
@@ -431,14 +434,12 @@ impl ClarabelSession {
         }
         solver.solve();
         let mut r = read_result(solver, self.constant);
+        self.last_cheap_settled = false;
         if !self.refine_all {
             self.cheap_solves += 1;
-            if !settled(solver.solution.status) {
-                self.unsettled += 1;
-                let counted = self.cheap_solves.max(UNSETTLED_WINDOW) as f64;
-                if self.unsettled as f64 > UNSETTLED_SHARE * counted {
-                    self.refine_all = true;
-                }
+            self.last_cheap_settled = settled(solver.solution.status);
+            if !self.last_cheap_settled {
+                self.note_unsettled();
                 // An `AlmostSolved` point is kept: branch and bound bounds it by its dual
                 // point's certified bound, as any inexact result. A stall is solved again.
                 let stalled = !matches!(
@@ -461,6 +462,16 @@ impl ClarabelSession {
         // The solvers a session keeps hold the cheap settings between solves.
         let _ = solver.update_settings(cheap);
         r
+    }
+
+    /// Count a cheap solve that did not end cleanly, and refine every node from now on once
+    /// they are too many.
+    fn note_unsettled(&mut self) {
+        self.unsettled += 1;
+        let counted = self.cheap_solves.max(UNSETTLED_WINDOW) as f64;
+        if self.unsettled as f64 > UNSETTLED_SHARE * counted {
+            self.refine_all = true;
+        }
     }
 
     /// Copy the point (in the user's units) and the (expanded) dual point of a finished
@@ -494,6 +505,13 @@ impl RelaxationSession for ClarabelSession {
     }
 
     fn retry(&mut self, lower: &[f64], upper: &[f64], attempt: usize) -> Option<NodeRelaxation> {
+        if attempt == 0 && self.last_cheap_settled {
+            // Branch and bound found the last cheap solve unsettled (its point failed the
+            // check, or its bound was not proven): that counts against the cheap solves too,
+            // once per node.
+            self.last_cheap_settled = false;
+            self.note_unsettled();
+        }
         let base = refined(&self.settings);
         let mut settings = retry_settings(&base).into_iter().nth(attempt)?;
         // A retry is after accuracy: one refinement step per KKT solve, at Clarabel's own
@@ -635,6 +653,19 @@ mod tests {
         assert_eq!(stalling.cheap_solves, switch_at);
         let held = stalling.solvers.iter().map(|m| m.solver.settings());
         assert!(held.clone().all(|t| !t.iterative_refinement_enable));
+
+        // A retry means branch and bound found the solve unsettled: it counts, once per node.
+        let mut checked = session(&base);
+        checked.solve(&[0.0], &[3.0]);
+        checked.retry(&[0.0], &[3.0], 0);
+        checked.retry(&[0.0], &[3.0], 1);
+        assert_eq!((checked.cheap_solves, checked.unsettled), (1, 1));
+        // A stall already counted is not counted again when branch and bound retries it.
+        let before = stalling.unsettled;
+        stalling.refine_all = false;
+        stalling.solve(&[0.0], &[3.0]);
+        stalling.retry(&[0.0], &[3.0], 0);
+        assert_eq!(stalling.unsettled, before + 1);
     }
 
     #[test]
