@@ -42,6 +42,11 @@ pub const KEPT_SOLVERS: usize = 8;
 /// Node solves use the common options' tolerances with presolve off; [`tuned`](Self::tuned)
 /// adjusts the settings further (the function runs once per session, before setup).
 ///
+/// Node solves skip Clarabel's iterative refinement, and fall back on one refinement step per
+/// KKT solve where a node stalls or the session's solves often end uncleanly (see
+/// [`UNSETTLED_SHARE`]). A `tune` that sets `iterative_refinement_enable = true` has every
+/// node solved with its own refinement settings instead.
+///
 /// ```
 /// use riskcone_backends::bnb::{BranchAndBound, ClarabelRelaxation};
 /// let quick = ClarabelRelaxation::tuned(|s| s.max_iter = 100);
@@ -54,7 +59,8 @@ pub struct ClarabelRelaxation {
 }
 
 impl ClarabelRelaxation {
-    /// Clarabel relaxations whose node settings `tune` adjusts (it must keep presolve off).
+    /// Clarabel relaxations whose node settings `tune` adjusts (it must keep presolve off;
+    /// with refinement switched on, it also sets the refinement every node uses).
     pub fn tuned(tune: fn(&mut DefaultSettings<f64>)) -> Self {
         ClarabelRelaxation { tune: Some(tune) }
     }
@@ -105,24 +111,31 @@ pub struct ClarabelSession {
     mask: Vec<bool>,
     x: Vec<f64>,
     z: Vec<f64>,
+    /// The settings a stalled node is solved again with, and retries start from.
+    refined: DefaultSettings<f64>,
     /// Node solves without refinement so far, and how many of them did not end cleanly.
     cheap_solves: u64,
     unsettled: u64,
-    /// Whether every node solve refines from now on.
+    /// Node solves with refinement so far (stalls solved again included).
+    refined_solves: u64,
+    /// Whether every node solve refines from now on (`settings` is then `refined`).
     refine_all: bool,
     /// Whether the last solve was cheap and ended cleanly (so a retry of it counts).
     last_cheap_settled: bool,
 }
 
-/// The share of a session's cheap node solves that may end uncleanly before every node solve
-/// is refined: 2 %. On CBLIB, `robust_40_0` and `classical_40_0` cross it within their first
-/// nodes (104 of 249 and about 250 of 349 end `AlmostSolved` or worse without refinement),
-/// while `tls4` (4 of about 13,000) and `stolpe07-8.1flowc` (13 of about 2,000) keep the
-/// cheap solves; scene 1's planners have 0 or 1.
+/// The share of a session's cheap node solves that may end uncleanly (not `Solved`, not
+/// infeasible, or retried by branch and bound) before every node solve is refined: 5 %.
+///
+/// Without refinement, CBLIB's `robust_40_0` and `classical_40_0` end `AlmostSolved` or worse
+/// in 104 of 249 and about 250 of 349 node solves, and cross it within their first nodes;
+/// `tls4` (4 of about 13,000) and `stolpe07-8.1flowc` (13 of about 2,000, but 6 of its first
+/// 273, which a 2 % share turned into refining everything at a cost of 1.5 s) keep the cheap
+/// solves (counts before retries were counted too). Scene 1's planners have 0 or 1.
 pub const UNSETTLED_SHARE: f64 = 0.05;
 
 /// The fewest cheap solves [`UNSETTLED_SHARE`] is counted over (so the first nodes' stalls
-/// do not decide alone): 100, so a session refines everything from its third unsettled solve
+/// do not decide alone): 100, so a session refines everything from its sixth unsettled solve
 /// within its first 100.
 pub const UNSETTLED_WINDOW: u64 = 100;
 
@@ -143,7 +156,7 @@ fn node_settings(options: &SolveOptions) -> Result<DefaultSettings<f64>, SolverE
     settings.max_threads = 1;
     // Refinement costs a residual (a product with the KKT matrix, computed even when no step
     // follows) and often a second triangular solve per KKT solve: without it scene 1's four
-    // Big-M planners take 19-24 % less time with the same trees (`riskcone solve` on their
+    // Big-M planners take about 24 % less time with the same trees (`riskcone solve` on their
     // exports). Clarabel's termination tests use the true residuals, so `Solved` means the
     // same with or without it; what refinement buys is robustness, which `solve_node` asks
     // for where a node stalls or the session's solves often end uncleanly.
@@ -155,8 +168,8 @@ fn node_settings(options: &SolveOptions) -> Result<DefaultSettings<f64>, SolverE
 /// residual is already below 1e-10 relative (Clarabel's default asks 1e-13).
 ///
 /// This is what a node solve falls back on. As the node solves' only setting it cost scene
-/// 1's planners 19-24 % more than none; with none at all, CBLIB's `classical_40_0` stalled
-/// every few nodes (1,171 relaxations against 349, 5.1 s against 1.2 s) and
+/// 1's planners about 31 % more time than none; with none at all, CBLIB's `classical_40_0`
+/// stalled every few nodes (1,171 relaxations against 349, 5.1 s against 1.2 s) and
 /// `chainsing_1000_3` ended `numerical_error`. A decade looser than 1e-10 grew `estein5_A`
 /// from 839 to 971 nodes.
 fn refined(settings: &DefaultSettings<f64>) -> DefaultSettings<f64> {
@@ -178,6 +191,14 @@ fn settled(status: SolverStatus) -> bool {
             | SolverStatus::MaxTime
             | SolverStatus::CallbackTerminated
     )
+}
+
+/// Give `solver` these settings, which differ from its own only in mutable fields (refinement);
+/// `false` (and the solver unchanged) if Clarabel refused them, which costs speed only.
+fn set_settings(solver: &mut DefaultSolver<f64>, settings: &DefaultSettings<f64>) -> bool {
+    let done = solver.update_settings(settings.clone()).is_ok();
+    debug_assert!(done, "Clarabel refused a change of refinement settings");
+    done
 }
 
 fn install_deadline(solver: &mut DefaultSolver<f64>, deadline: Option<Instant>) {
@@ -244,6 +265,13 @@ impl Relaxation for ClarabelRelaxation {
         if let Some(tune) = self.tune {
             tune(&mut settings);
         }
+        // Refinement asked for by `tune` is used as given, for every node.
+        let refine_all = settings.iterative_refinement_enable;
+        let refined = if refine_all {
+            settings.clone()
+        } else {
+            refined(&settings)
+        };
         let scales = problem.scales.map(<[f64]>::to_vec);
         let program = match &scales {
             Some(s) => scaled_program(problem.program, s),
@@ -265,9 +293,11 @@ impl Relaxation for ClarabelRelaxation {
             mask: vec![true; 2 * problem.rows.len()],
             x: vec![0.0; program.n],
             z: vec![0.0; program.m()],
+            refined,
             cheap_solves: 0,
             unsettled: 0,
-            refine_all: false,
+            refined_solves: 0,
+            refine_all,
             last_cheap_settled: false,
             program,
         };
@@ -423,54 +453,71 @@ impl ClarabelSession {
 
     /// Solve the node the solver holds: cheaply (no refinement) while the session's solves
     /// end cleanly; a node that stalls (iteration limit, insufficient progress, numerical
-    /// error) again with refinement; and every node with it once the cheap solves that did
-    /// not end cleanly (`AlmostSolved` included, and those branch and bound retried) are more
-    /// than [`UNSETTLED_SHARE`] of them, counted over at least [`UNSETTLED_WINDOW`].
+    /// error) again with refinement (one relaxation, its iterations summed); and every node
+    /// with it once the cheap solves that did not end cleanly (`AlmostSolved` included, and
+    /// those branch and bound retried) are more than [`UNSETTLED_SHARE`] of them, counted
+    /// over at least [`UNSETTLED_WINDOW`].
+    ///
+    /// The solver holds `self.settings` before and after (the refined ones once this solve
+    /// tipped the share: the solver in use is not among the kept ones while it solves).
     fn solve_node(&mut self, solver: &mut DefaultSolver<f64>) -> NodeRelaxation {
-        let cheap = solver.settings().clone();
-        if self.refine_all {
-            // Only refinement differs, and it is mutable.
-            let _ = solver.update_settings(refined(&cheap));
+        let r = self.solve_node_once(solver);
+        let held = solver.settings().iterative_refinement_enable;
+        if held != self.settings.iterative_refinement_enable {
+            set_settings(solver, &self.settings);
         }
-        solver.solve();
-        let mut r = read_result(solver, self.constant);
-        self.last_cheap_settled = false;
-        if !self.refine_all {
-            self.cheap_solves += 1;
-            self.last_cheap_settled = settled(solver.solution.status);
-            if !self.last_cheap_settled {
-                self.note_unsettled();
-                // An `AlmostSolved` point is kept: branch and bound bounds it by its dual
-                // point's certified bound, as any inexact result. A stall is solved again.
-                let stalled = !matches!(
-                    solver.solution.status,
-                    SolverStatus::AlmostSolved
-                        | SolverStatus::AlmostPrimalInfeasible
-                        | SolverStatus::DualInfeasible
-                        | SolverStatus::AlmostDualInfeasible
-                );
-                if stalled && solver.update_settings(refined(&cheap)).is_ok() {
-                    solver.solve();
-                    let again = read_result(solver, self.constant);
-                    r = NodeRelaxation {
-                        iterations: r.iterations + again.iterations,
-                        ..again
-                    };
-                }
-            }
-        }
-        // The solvers a session keeps hold the cheap settings between solves.
-        let _ = solver.update_settings(cheap);
         r
     }
 
-    /// Count a cheap solve that did not end cleanly, and refine every node from now on once
-    /// they are too many.
+    /// [`solve_node`](Self::solve_node) but for the settings the solver is left with.
+    fn solve_node_once(&mut self, solver: &mut DefaultSolver<f64>) -> NodeRelaxation {
+        solver.solve();
+        let r = read_result(solver, self.constant);
+        self.last_cheap_settled = false;
+        if self.refine_all {
+            self.refined_solves += 1;
+            return r;
+        }
+        self.cheap_solves += 1;
+        self.last_cheap_settled = settled(solver.solution.status);
+        if self.last_cheap_settled {
+            return r;
+        }
+        self.note_unsettled();
+        // An `AlmostSolved` point is kept: branch and bound bounds it by its dual point's
+        // certified bound, as any inexact result. Near-infeasibility and unboundedness claims
+        // are judged by their certificates (an unbounded node below the root is a failure).
+        // A stall is solved again.
+        let stalled = !matches!(
+            solver.solution.status,
+            SolverStatus::AlmostSolved
+                | SolverStatus::AlmostPrimalInfeasible
+                | SolverStatus::DualInfeasible
+                | SolverStatus::AlmostDualInfeasible
+        );
+        if !stalled || !set_settings(solver, &self.refined) {
+            return r;
+        }
+        solver.solve();
+        self.refined_solves += 1;
+        let again = read_result(solver, self.constant);
+        NodeRelaxation {
+            iterations: r.iterations + again.iterations,
+            ..again
+        }
+    }
+
+    /// Count a cheap solve that did not end cleanly; once they are too many, refine every
+    /// node from now on (the kept solvers included).
     fn note_unsettled(&mut self) {
         self.unsettled += 1;
         let counted = self.cheap_solves.max(UNSETTLED_WINDOW) as f64;
         if self.unsettled as f64 > UNSETTLED_SHARE * counted {
             self.refine_all = true;
+            self.settings = self.refined.clone();
+            for s in &mut self.solvers {
+                set_settings(&mut s.solver, &self.settings);
+            }
         }
     }
 
@@ -512,10 +559,9 @@ impl RelaxationSession for ClarabelSession {
             self.last_cheap_settled = false;
             self.note_unsettled();
         }
-        let base = refined(&self.settings);
-        let mut settings = retry_settings(&base).into_iter().nth(attempt)?;
-        // A retry is after accuracy: one refinement step per KKT solve, at Clarabel's own
-        // tolerances for it (see `node_settings` and `refined`).
+        let mut settings = retry_settings(&self.refined).into_iter().nth(attempt)?;
+        // A retry is after accuracy: refinement (see `node_settings` and `refined`), at
+        // Clarabel's own tolerances for it.
         let defaults = DefaultSettings::<f64>::default();
         settings.iterative_refinement_reltol = defaults.iterative_refinement_reltol;
         settings.iterative_refinement_abstol = defaults.iterative_refinement_abstol;
@@ -621,6 +667,11 @@ mod tests {
         assert_eq!(x_first, a.x());
     }
 
+    fn refinement_held(s: &ClarabelSession) -> Vec<bool> {
+        let held = s.solvers.iter().map(|m| m.solver.settings());
+        held.map(|t| t.iterative_refinement_enable).collect()
+    }
+
     #[test]
     fn clean_solves_stay_unrefined_and_stalls_are_solved_again_then_refine_everything() {
         let base = model(0.0, 3.0);
@@ -628,14 +679,15 @@ mod tests {
         for (lo, hi) in [(0.0, 3.0), (2.0, 3.0), (1.0, 1.0)] {
             assert_eq!(s.solve(&[lo], &[hi]).status, RelaxStatus::Solved);
         }
-        assert_eq!((s.cheap_solves, s.unsettled, s.refine_all), (3, 0, false));
-        let held = s.solvers.iter().map(|m| m.solver.settings());
-        assert!(held.clone().all(|t| !t.iterative_refinement_enable));
+        assert_eq!((s.cheap_solves, s.unsettled, s.refined_solves), (3, 0, 0));
+        assert!(!s.refine_all);
+        assert_eq!(refinement_held(&s), [false]);
 
         // Three iterations are too few for this program: every solve stalls at the limit, is
         // solved again with refinement (three more), and counts as unsettled.
         let mut stalling = session(&base);
         stalling.settings.max_iter = 3;
+        stalling.refined.max_iter = 3;
         stalling.solvers.clear();
         let window = UNSETTLED_WINDOW as f64 * UNSETTLED_SHARE;
         let switch_at = window.floor() as u64 + 1;
@@ -643,29 +695,93 @@ mod tests {
             let r = stalling.solve(&[0.0], &[3.0]);
             assert_eq!(r.status, RelaxStatus::Inexact);
             assert_eq!(r.iterations, 6, "a cheap solve and its refined one");
-            assert_eq!(stalling.unsettled, k);
+            assert_eq!((stalling.unsettled, stalling.refined_solves), (k, k));
             assert_eq!(stalling.refine_all, k == switch_at, "after {k} stalls");
+            assert_eq!(refinement_held(&stalling), [k == switch_at]);
         }
-        // From now on one refined solve per node, and the solver still holds the cheap
-        // settings between solves.
+        // From now on one refined solve per node.
         let r = stalling.solve(&[0.0], &[3.0]);
         assert_eq!(r.iterations, 3);
         assert_eq!(stalling.cheap_solves, switch_at);
-        let held = stalling.solvers.iter().map(|m| m.solver.settings());
-        assert!(held.clone().all(|t| !t.iterative_refinement_enable));
+        assert_eq!(stalling.refined_solves, switch_at + 1);
+        assert_eq!(refinement_held(&stalling), [true]);
+    }
 
+    #[test]
+    fn retries_count_once_per_node_and_the_share_is_counted_over_the_window() {
+        let base = model(0.0, 3.0);
         // A retry means branch and bound found the solve unsettled: it counts, once per node.
-        let mut checked = session(&base);
-        checked.solve(&[0.0], &[3.0]);
-        checked.retry(&[0.0], &[3.0], 0);
-        checked.retry(&[0.0], &[3.0], 1);
-        assert_eq!((checked.cheap_solves, checked.unsettled), (1, 1));
+        let mut s = session(&base);
+        for _ in 0..2 {
+            s.solve(&[0.0], &[3.0]);
+            s.retry(&[0.0], &[3.0], 0);
+            s.retry(&[0.0], &[3.0], 1);
+        }
+        assert_eq!((s.cheap_solves, s.unsettled), (2, 2));
         // A stall already counted is not counted again when branch and bound retries it.
-        let before = stalling.unsettled;
-        stalling.refine_all = false;
-        stalling.solve(&[0.0], &[3.0]);
-        stalling.retry(&[0.0], &[3.0], 0);
-        assert_eq!(stalling.unsettled, before + 1);
+        s.settings.max_iter = 3;
+        s.solvers.clear();
+        s.solve(&[0.0], &[3.0]);
+        s.retry(&[0.0], &[3.0], 0);
+        assert_eq!((s.cheap_solves, s.unsettled), (3, 3));
+
+        // Past the window the share is of all cheap solves: 5 % of 200 is 10.
+        let mut late = session(&base);
+        late.cheap_solves = 200;
+        late.unsettled = 9;
+        late.note_unsettled();
+        assert!(!late.refine_all, "10 of 200 is not more than 5 %");
+        late.note_unsettled();
+        assert!(late.refine_all, "11 of 200 is");
+        assert_eq!(refinement_held(&late), [true]);
+    }
+
+    #[test]
+    fn the_solver_that_tips_the_share_without_a_stall_keeps_refining() {
+        // min x + k, x free: unbounded, which is unsettled but not solved again.
+        let mut m = Model::new();
+        let x = m.add_var("x").unwrap();
+        let k = m.add_integer("k", 0.0, 3.0).unwrap();
+        m.minimize(AffExpr::from(x) + AffExpr::from(k));
+        let ray = m.compile().unwrap();
+        let mut s = session(&ray);
+        s.unsettled = (UNSETTLED_WINDOW as f64 * UNSETTLED_SHARE).floor() as u64;
+        let r = s.solve(&[0.0], &[3.0]);
+        assert_eq!(r.status, RelaxStatus::Unbounded);
+        assert!(s.refine_all);
+        assert_eq!(
+            s.refined_solves, 0,
+            "an unboundedness claim is not solved again"
+        );
+        assert_eq!(refinement_held(&s), [true]);
+    }
+
+    #[test]
+    fn a_tune_that_refines_refines_every_node_with_its_own_settings() {
+        let base = model(0.0, 3.0);
+        let j = base.integers[0];
+        let rows = [IntegerBoundRows {
+            column: j,
+            lower_row: base.bound_rows[j].lower.unwrap(),
+            upper_row: base.bound_rows[j].upper.unwrap(),
+        }];
+        let problem = RelaxationProblem {
+            program: &base,
+            rows: &rows,
+            lower: &[0.0],
+            upper: &[3.0],
+            scales: None,
+        };
+        let mut s = ClarabelRelaxation::tuned(|t| {
+            t.iterative_refinement_enable = true;
+            t.iterative_refinement_max_iter = 3;
+        })
+        .setup(&problem, &SolveOptions::default(), None)
+        .unwrap();
+        assert_eq!(s.solve(&[0.0], &[3.0]).status, RelaxStatus::Solved);
+        assert_eq!((s.cheap_solves, s.refined_solves), (0, 1));
+        assert_eq!(s.refined.iterative_refinement_max_iter, 3);
+        assert_eq!(refinement_held(&s), [true]);
     }
 
     #[test]

@@ -123,8 +123,10 @@ pub trait Relaxation: Sync {
 
 /// A solver set up for one program.
 ///
-/// The result of a solve must depend only on the bounds passed, not on earlier solves of the
-/// session, so that branch and bound is deterministic.
+/// The results must be deterministic given the sequence of calls (branch and bound assigns
+/// nodes to sessions deterministically, so its search is too). A session may adapt to the
+/// solves before (the Clarabel session refines every node once its cheap solves often end
+/// uncleanly), but the result of a solve must not depend on anything else.
 pub trait RelaxationSession: Send {
     /// Solve with integer `k` bounded by `lower[k] <= x <= upper[k]` (infinite: no row).
     fn solve(&mut self, lower: &[f64], upper: &[f64]) -> NodeRelaxation;
