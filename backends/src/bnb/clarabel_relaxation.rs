@@ -610,6 +610,13 @@ mod tests {
     }
 
     fn session(p: &riskcone_dsl::ConeProgram) -> ClarabelSession {
+        session_with(p, ClarabelRelaxation::default())
+    }
+
+    fn session_with(
+        p: &riskcone_dsl::ConeProgram,
+        relaxation: ClarabelRelaxation,
+    ) -> ClarabelSession {
         let j = p.integers[0];
         let rows = [IntegerBoundRows {
             column: j,
@@ -623,7 +630,7 @@ mod tests {
             upper: &[3.0],
             scales: None,
         };
-        ClarabelRelaxation::default()
+        relaxation
             .setup(&problem, &SolveOptions::default(), None)
             .unwrap()
     }
@@ -759,25 +766,11 @@ mod tests {
     #[test]
     fn a_tune_that_refines_refines_every_node_with_its_own_settings() {
         let base = model(0.0, 3.0);
-        let j = base.integers[0];
-        let rows = [IntegerBoundRows {
-            column: j,
-            lower_row: base.bound_rows[j].lower.unwrap(),
-            upper_row: base.bound_rows[j].upper.unwrap(),
-        }];
-        let problem = RelaxationProblem {
-            program: &base,
-            rows: &rows,
-            lower: &[0.0],
-            upper: &[3.0],
-            scales: None,
-        };
-        let mut s = ClarabelRelaxation::tuned(|t| {
+        let tuned = ClarabelRelaxation::tuned(|t| {
             t.iterative_refinement_enable = true;
             t.iterative_refinement_max_iter = 3;
-        })
-        .setup(&problem, &SolveOptions::default(), None)
-        .unwrap();
+        });
+        let mut s = session_with(&base, tuned);
         assert_eq!(s.solve(&[0.0], &[3.0]).status, RelaxStatus::Solved);
         assert_eq!((s.cheap_solves, s.refined_solves), (0, 1));
         assert_eq!(s.refined.iterative_refinement_max_iter, 3);
