@@ -188,6 +188,12 @@ pub(crate) fn unscale(x: &mut [f64], scales: &[f64]) {
     }
 }
 
+/// A point, ray or bound of the user's program in the scaled units: `y_j = x_j / s_j` (the
+/// inverse of [`unscale`], exact for powers of two).
+fn in_units(x: &[f64], scales: &[f64]) -> Vec<f64> {
+    x.iter().zip(scales).map(|(v, s)| v / s).collect()
+}
+
 /// [`repair_ray`] in the units `x = S y`: the solver's direction `d` (in the user's units),
 /// `program` and `bounds` are taken to the scaled units, the ray is checked (and repaired)
 /// there by the same checks, and mapped back exactly (the factors are powers of two, integer
@@ -211,19 +217,9 @@ pub(crate) fn repair_ray_in_units(
         return None;
     }
     let scaled = scaled_program(program, scales);
-    let y: Vec<f64> = d.iter().zip(scales).map(|(v, s)| v / s).collect();
-    let lower: Vec<f64> = bounds
-        .lower
-        .iter()
-        .zip(scales)
-        .map(|(v, s)| v / s)
-        .collect();
-    let upper: Vec<f64> = bounds
-        .upper
-        .iter()
-        .zip(scales)
-        .map(|(v, s)| v / s)
-        .collect();
+    let y = in_units(d, scales);
+    let lower = in_units(bounds.lower, scales);
+    let upper = in_units(bounds.upper, scales);
     let boxed = VariableBox {
         lower: &lower,
         upper: &upper,
