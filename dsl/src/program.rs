@@ -318,8 +318,9 @@ pub struct OneHotGroup {
     pub obstacle: Option<usize>,
     /// Mode.
     pub mode: Option<usize>,
-    /// For each binary, the rows it switches (its Big-M rows; empty for a convex-hull group,
-    /// whose binaries scale the face's copy instead of relaxing a row).
+    /// For each binary, the rows it switches: its Big-M rows, or, in a convex-hull group, the
+    /// rows of its face's cone on the face's copy (which hold trivially at `z_f = 0`, where
+    /// the copy is 0).
     pub rows: Vec<Vec<usize>>,
     /// The statement (index into [`ConeProgram::statements`]) of the group.
     #[serde(default)]
@@ -334,6 +335,14 @@ pub struct OneHotGroup {
     /// How the disjunction was written.
     #[serde(default)]
     pub disjunction: Disjunction,
+    /// For a convex-hull group, per binary: the columns of its face's copy `p_f`, one per
+    /// non-constant entry of the event's `q`, in the same order for every face (so entry `k`
+    /// of `q` is the sum of column `k` over the faces' copies). Empty for Big-M.
+    ///
+    /// With [`rows`](Self::rows) this says how to read a face's cone at the aggregate point:
+    /// the copy replaced by the sum of the copies and `z_f` by 1.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub copies: Vec<Vec<usize>>,
 }
 
 impl OneHotGroup {

@@ -21,6 +21,13 @@
 //! rounding at once ([`Branching::classify`]), which usually settles the node without
 //! branching on obstacles that do not matter there.
 //!
+//! A convex-hull group is read the same way at its aggregate point: its face `f`'s cone on the
+//! copy `q_f = [p_f; c z_f]`, with `z_f` at 1 and `p_f` replaced by `p = sum_h p_h`
+//! ([`OneHotGroup::copies`](riskcone_dsl::OneHotGroup) says which columns those are). When
+//! it holds, moving all of `p` into copy `f` satisfies the group. Without this reading, T = 8,
+//! J = 6, seed 2 took 405 nodes and 5.3 s with the hull (Big-M: 8 nodes); with it, 14 nodes
+//! and 0.12 s (`riskcone solve` on its export).
+//!
 //! A group is used only when the program states that exactly one of its binaries is 1 (an
 //! equality row `c * sum x = c`, or the two inequalities `sum x <= 1` and `sum x >= 1`, over
 //! exactly the group's columns): the children partition the node only then. Groups without
@@ -34,7 +41,7 @@
 
 use super::node::{BoundChange, Node};
 use super::prepare::Prepared;
-use riskcone_dsl::{Cone, ConeProgram};
+use riskcone_dsl::{Cone, ConeProgram, Disjunction};
 
 /// Groups with at most this many free faces get one child per face; larger ones are halved.
 pub const FACE_CHILDREN_MAX: usize = 4;
@@ -65,25 +72,29 @@ pub(crate) fn fractionality(v: f64) -> f64 {
 /// Slack below which a switched row counts as violated (relative to `max(1, |b|)`).
 const ROW_TOL: f64 = 1e-7;
 
-/// One row a face's binary switches: `s = b - sum a_j x_j >= 0`, read with the binary at 1;
-/// or the head of a second-order cone whose binary sits in the head, `s_0 >= ||s_1..||`
-/// with the tail rows in `tail`.
+/// One row a face's binary switches, read at the face's repair: `s = b - sum a_j x_j >= 0`,
+/// or the head of a second-order cone `s_0 >= ||s_1..||` with the tail rows in `tail`.
+///
+/// Reading at the repair folds the binary's entry into `b` (the binary at 1); in a
+/// convex-hull group it also replaces each column of the face's copy `p_f` by the sum of the
+/// same entry's copies over the group's faces (the aggregate `p`, which the repair moves
+/// into this face's copy).
 #[derive(Clone, Debug, PartialEq)]
 struct SwitchedRow {
-    /// `(column, coefficient)` of the row, the binary's own entry included.
+    /// `(column, coefficient)` of the row read at the repair (the binary's entry left out).
     entries: Vec<(usize, f64)>,
+    /// The row's `b` with the binary at 1.
     b: f64,
-    /// The face binary's column and coefficient in the row.
-    z: (usize, f64),
-    /// The cone's tail rows `(entries, b)` (empty for a nonnegative row).
+    /// What the slack is measured against: `max(1, |b|)` of the row as written.
+    scale: f64,
+    /// The cone's tail rows `(entries, b)`, read the same way (empty for a nonnegative row).
     tail: Vec<(Vec<(usize, f64)>, f64)>,
 }
 
 impl SwitchedRow {
-    /// The row's slack at `x` with the binary at 1 (for a cone, `s_0 - ||s_1..||`).
+    /// The row's slack at `x` with the face repaired (for a cone, `s_0 - ||s_1..||`).
     fn slack(&self, x: &[f64]) -> f64 {
-        let ax: f64 = self.entries.iter().map(|&(j, a)| a * x[j]).sum();
-        let head = self.b - ax - self.z.1 * (1.0 - x[self.z.0]);
+        let head = self.b - self.entries.iter().map(|&(j, a)| a * x[j]).sum::<f64>();
         if self.tail.is_empty() {
             return head;
         }
@@ -100,6 +111,37 @@ impl SwitchedRow {
     }
 }
 
+/// How a face's rows are read at its repair: the binary's column (set to 1) and, for a
+/// convex-hull face, each copy column with the columns whose sum replaces it.
+struct RepairReading<'a> {
+    z: usize,
+    /// `(copy column, the same entry's copies over the group's faces)`.
+    copies: Vec<(usize, Vec<usize>)>,
+    /// For a convex-hull face, every column its rows may hold: `z` and the copy.
+    only: Option<&'a [usize]>,
+}
+
+impl RepairReading<'_> {
+    /// A row `(entries, b)` read at the repair; `None` when it holds a column the reading
+    /// does not know (a hull face's rows must hold only its binary and its copy).
+    fn read(&self, entries: &[(usize, f64)], b: f64) -> Option<(Vec<(usize, f64)>, f64)> {
+        let mut out = Vec::with_capacity(entries.len());
+        let mut b = b;
+        for &(j, a) in entries {
+            if j == self.z {
+                b -= a;
+            } else if let Some((_, sum)) = self.copies.iter().find(|(c, _)| *c == j) {
+                out.extend(sum.iter().map(|&h| (h, a)));
+            } else if self.only.is_some_and(|only| !only.contains(&j)) {
+                return None;
+            } else {
+                out.push((j, a));
+            }
+        }
+        Some((out, b))
+    }
+}
+
 /// A verified one-hot group, by integer indices.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct FaceGroup {
@@ -107,7 +149,8 @@ pub(crate) struct FaceGroup {
     pub vars: Vec<u32>,
     /// Time step (`usize::MAX` when the group has none, so it comes last).
     pub step: usize,
-    /// The rows each face switches, when every one is a known nonnegative row.
+    /// The rows each face switches, read at its repair, when all are known (see
+    /// [`switched_rows`]).
     faces: Option<Vec<Vec<SwitchedRow>>>,
 }
 
@@ -209,8 +252,10 @@ fn verify_group(
     (equal || (at_most && at_least)).then_some(ks)
 }
 
-/// The switched rows of each face of `group`, when all are nonnegative rows holding the
-/// face's binary or whole second-order cones with the binary in the head.
+/// The switched rows of each face of `group`, read at the face's repair, when all are
+/// nonnegative rows holding the face's binary or whole second-order cones with the binary in
+/// the head (Big-M; the binary must not enter the tail), or, in a convex-hull group, the
+/// face's cones on its copy (rows over the binary and the copy only).
 fn switched_rows(
     program: &ConeProgram,
     rows: &[Vec<(usize, f64)>],
@@ -220,9 +265,39 @@ fn switched_rows(
     if group.rows.len() != group.vars.len() || group.rows.iter().all(Vec::is_empty) {
         return None;
     }
+    let hull = group.disjunction == Disjunction::Hull;
+    if hull
+        && (group.copies.len() != group.vars.len()
+            || group
+                .copies
+                .iter()
+                .any(|c| c.len() != group.copies[0].len()))
+    {
+        return None;
+    }
     let mut faces = Vec::with_capacity(group.vars.len());
     for (f, face_rows) in group.rows.iter().enumerate() {
         let zcol = group.vars[f];
+        let own: Vec<usize> = if hull {
+            std::iter::once(zcol)
+                .chain(group.copies[f].iter().copied())
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let reading = RepairReading {
+            z: zcol,
+            copies: if hull {
+                group.copies[f]
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &c)| (c, group.copies.iter().map(|copy| copy[k]).collect()))
+                    .collect()
+            } else {
+                Vec::new()
+            },
+            only: hull.then_some(own.as_slice()),
+        };
         let mut out = Vec::with_capacity(face_rows.len());
         for &r in face_rows {
             let tail = match cones.get(r)? {
@@ -230,20 +305,25 @@ fn switched_rows(
                 RowCone::SocHead(d) => (r + 1..r + d)
                     .map(|t| {
                         let entries = rows.get(t)?;
-                        // The binary must switch the head only.
-                        (!entries.iter().any(|&(j, _)| j == zcol))
-                            .then(|| (entries.clone(), program.b[t]))
+                        // In Big-M the binary switches the head only.
+                        if !hull && entries.iter().any(|&(j, _)| j == zcol) {
+                            return None;
+                        }
+                        reading.read(entries, program.b[t])
                     })
                     .collect::<Option<Vec<_>>>()?,
                 // Read with its head.
                 RowCone::SocTail => continue,
                 RowCone::Zero | RowCone::Other => return None,
             };
-            let coef = rows[r].iter().find(|&&(j, _)| j == zcol)?.1;
+            if !hull && !rows[r].iter().any(|&(j, _)| j == zcol) {
+                return None;
+            }
+            let (entries, b) = reading.read(&rows[r], program.b[r])?;
             out.push(SwitchedRow {
-                entries: rows[r].clone(),
-                b: program.b[r],
-                z: (zcol, coef),
+                entries,
+                b,
+                scale: program.b[r].abs().max(1.0),
                 tail,
             });
         }
@@ -293,9 +373,10 @@ impl Branching {
         }
     }
 
-    /// True when every integer is in a verified one-hot group (and there is one) whose faces
-    /// switch known rows (the Big-M form, where a point can be repaired face by face).
-    pub fn all_in_big_m_groups(&self) -> bool {
+    /// True when every integer is in a verified one-hot group (and there is one) whose faces'
+    /// rows are known (Big-M rows, or a convex-hull face's cone on its copy), so that a point
+    /// can be repaired face by face.
+    pub fn all_in_repairable_groups(&self) -> bool {
         !self.groups.is_empty()
             && self.in_group.iter().all(|&g| g)
             && self.groups.iter().all(|g| g.faces.is_some())
@@ -363,7 +444,7 @@ impl Branching {
                     }
                     let slack = rows
                         .iter()
-                        .fold(f64::INFINITY, |m, r| m.min(r.slack(x) / r.b.abs().max(1.0)));
+                        .fold(f64::INFINITY, |m, r| m.min(r.slack(x) / r.scale));
                     order[k] = slack;
                     if slack >= -ROW_TOL && best.map_or(true, |(_, s)| slack > s) {
                         best = Some((f as u32, slack));
@@ -1030,5 +1111,88 @@ mod tests {
             .changes
             .iter()
             .any(|c| c.k as usize == k0 && c.lower == 1.0));
+    }
+
+    #[test]
+    fn hull_faces_are_read_at_the_aggregate_point() {
+        // x in [-5, 5] outside (-1, 2) as the convex hull: face 0 is x <= -1 with the
+        // constant entry of its normal uncertain (standard deviation 0.1), face 1 is x >= 2.
+        // Face 0 read at the aggregate x with z_0 = 1 is -(x + 1) >= Gamma * 0.1 (Gamma the
+        // 95 % normal quantile, 1.6448536269514722 from the table), face 1 is x - 2 >= 0.
+        use nalgebra::{dmatrix, dvector};
+        use riskcone_dsl::risk::{
+            AvoidEvent, AvoidSpec, FaceDelta, PolytopeMode, UncertainPolytope,
+        };
+        use riskcone_dsl::uncertainty::Gaussian;
+        use riskcone_dsl::{CompileOptions, VecExpr};
+        let mut m = Model::new();
+        m.set_compile_options(CompileOptions {
+            presolve: false,
+            disjunction: Disjunction::Hull,
+        });
+        let x = m.add_bounded("x", -5.0, 5.0).unwrap();
+        let spread = dmatrix![0.0, 0.0; 0.0, 0.01];
+        let known = dmatrix![0.0, 0.0; 0.0, 0.0];
+        let face = |mu, cov| FaceDelta::Known(Gaussian::new(mu, cov).unwrap());
+        let event = AvoidEvent {
+            obstacle: 0,
+            step: 1,
+            q: VecExpr::from(vec![x.into(), 1.0.into()]),
+            polytope: UncertainPolytope {
+                modes: vec![PolytopeMode {
+                    weight: 1.0,
+                    faces: vec![
+                        face(dvector![1.0, 1.0], spread),
+                        face(dvector![-1.0, 2.0], known),
+                    ],
+                }],
+            },
+        };
+        m.add_avoid("slab", vec![event], AvoidSpec::chance(0.05))
+            .unwrap();
+        m.minimize(AffExpr::from(x));
+        let prog = m.compile().unwrap();
+        assert_eq!(prog.groups.len(), 1);
+        let g = &prog.groups[0];
+        assert_eq!(g.disjunction, Disjunction::Hull);
+        assert_eq!(g.copies.len(), 2);
+        let br = branching_of(&prog, BranchingRule::Auto);
+        assert_eq!(br.groups.len(), 1);
+        assert!(br.groups[0].faces.is_some());
+        // The relaxation's point x = -3 split evenly: p_0 = p_1 = -1.5, z_0 = z_1 = 0.5.
+        let mut v = vec![0.0; prog.n];
+        v[x.index()] = -3.0;
+        for f in 0..2 {
+            v[g.copies[f][0]] = -1.5;
+            v[g.vars[f]] = 0.5;
+        }
+        let xint: Vec<f64> = prog.integers.iter().map(|&j| v[j]).collect();
+        let k_of = |f: usize| prog.integers.iter().position(|&j| j == g.vars[f]).unwrap();
+        let (lo, up) = (vec![0.0; 2], vec![1.0; 2]);
+        let mut repairs = vec![None];
+        let mut order = xint.clone();
+        assert!(br.classify(&v, &xint, &lo, &up, 1e-6, &mut repairs, &mut order));
+        assert_eq!(repairs, vec![Some(0)]);
+        let gamma = 1.6448536269514722;
+        assert!(
+            (order[k_of(0)] - (2.0 - 0.1 * gamma)).abs() < 1e-9,
+            "{order:?}"
+        );
+        assert!((order[k_of(1)] + 5.0).abs() < 1e-9, "{order:?}");
+        // At x = 0 (inside the slab) neither face holds: no repair.
+        v[x.index()] = 0.0;
+        for f in 0..2 {
+            v[g.copies[f][0]] = 0.0;
+        }
+        let mut order = xint.clone();
+        assert!(!br.classify(&v, &xint, &lo, &up, 1e-6, &mut repairs, &mut order));
+        assert_eq!(repairs, vec![None]);
+        assert!(
+            (order[k_of(0)] - (-1.0 - 0.1 * gamma)).abs() < 1e-9,
+            "{order:?}"
+        );
+        assert!((order[k_of(1)] + 2.0).abs() < 1e-9, "{order:?}");
+        // Every integer is in a group that can be repaired face by face.
+        assert!(br.all_in_repairable_groups());
     }
 }

@@ -221,15 +221,17 @@ impl Tree {
 }
 
 /// Whether `node` tries the rounding heuristic: the root does, unless every integer is in a
-/// verified one-hot group of the Big-M form. There the repaired point of the group branching
-/// (tried at every node, without a solve) already offers what rounding would, and the
-/// rounding's solve with the integers fixed never changed a tree: identical nodes on scene 1's
-/// four Big-M planners and on 18 synthetic scenes (T 12 to 20), for one solve fewer, 8 % of
-/// scene 1's interior-point iterations. Elsewhere it pays: scene 1's convex-hull programs (15
-/// nodes with it against 19 and 21 without, on MTA and CVaR) and integers outside groups
-/// (sssd-strong-20-4: 245 nodes with it, 750 without).
+/// verified one-hot group whose faces can be repaired (Big-M rows, or convex-hull faces read at
+/// the aggregate point). There the repaired point of the group branching (tried at every node,
+/// without a solve) already offers what rounding would, and the rounding's solve with the
+/// integers fixed never changed a tree: identical nodes on scene 1's four Big-M planners and on
+/// 18 synthetic scenes (T 12 to 20), for one solve fewer, 8 % of scene 1's interior-point
+/// iterations; with the convex hull, identical nodes on scene 1's four planners and on 26 of
+/// the 27 synthetic scenes of T 8 to 16 (the 27th, stopped at 10 s, 105 nodes against 104).
+/// Elsewhere it pays: integers outside groups (sssd-strong-20-4: 245 nodes with it, 750
+/// without).
 fn rounds_at(node: &Node, ctx: &Context<'_>) -> bool {
-    node.depth == 0 && !ctx.branching.all_in_big_m_groups()
+    node.depth == 0 && !ctx.branching.all_in_repairable_groups()
 }
 
 /// Evaluate a batch of nodes, in parallel when it has more than one; results in batch order,

@@ -148,6 +148,7 @@ impl Parts<'_> {
                 event: Some(g.event),
                 faces: g.faces.clone(),
                 disjunction: g.disjunction,
+                copies: g.copies.clone(),
             })
             .collect();
         let integers = (0..n)

@@ -90,6 +90,7 @@ pub(crate) fn finish_group(
     kept: &[usize],
     blocks: Vec<Vec<usize>>,
     disjunction: Disjunction,
+    copies: Vec<Vec<usize>>,
 ) -> GroupOutcome {
     one_hot(work, g, z);
     work.lowering.groups.push(PendingGroup {
@@ -102,6 +103,7 @@ pub(crate) fn finish_group(
         mode: g.mode,
         blocks,
         disjunction,
+        copies,
     });
     GroupOutcome {
         statement: g.statement,
@@ -253,6 +255,7 @@ fn write_big_m(
         kept,
         blocks,
         Disjunction::BigM,
+        Vec::new(),
     ))
 }
 

@@ -84,14 +84,16 @@ fn write_hull(
     let free: Vec<usize> = (0..event.q.len()).filter(|&i| !qbox.constant[i]).collect();
     let mut vars = Vec::with_capacity(kept.len());
     let mut copies: Vec<Vec<AffExpr>> = Vec::with_capacity(kept.len());
+    let mut copy_columns: Vec<Vec<usize>> = Vec::with_capacity(kept.len());
+    let mut blocks: Vec<Vec<usize>> = Vec::with_capacity(kept.len());
     for &f in kept {
         let z = work
             .lowering
             .add_var(binary_name(g, f), VarKind::Binary, 0.0, 1.0);
-        let copy: Vec<AffExpr> = free
+        let copy_vars: Vec<crate::Var> = free
             .iter()
             .map(|&i| {
-                AffExpr::from(work.lowering.add_var(
+                work.lowering.add_var(
                     format!(
                         "p[s{},j{},k{},t{},f{f}][{i}]",
                         g.statement, g.obstacle, g.mode, g.step
@@ -99,9 +101,11 @@ fn write_hull(
                     VarKind::Continuous,
                     f64::NEG_INFINITY,
                     f64::INFINITY,
-                ))
+                )
             })
             .collect();
+        copy_columns.push(copy_vars.iter().map(|v| v.index()).collect());
+        let copy: Vec<AffExpr> = copy_vars.into_iter().map(AffExpr::from).collect();
         // q_f: the copy at the non-constant entries, c z_f at the constant ones.
         let mut next = copy.iter();
         let q_f = VecExpr::from(
@@ -120,7 +124,7 @@ fn write_hull(
             face: Some(f),
             ..face_tags(g, Some(f))
         };
-        risk_cone(
+        blocks.push(risk_cone(
             work,
             &cones[f],
             &q_f,
@@ -128,7 +132,7 @@ fn write_hull(
             g.statement,
             tags,
             &name,
-        )?;
+        )?);
         // l z_f <= p_f <= u z_f.
         let mut rows = Vec::with_capacity(2 * free.len());
         for (c, &i) in copy.iter().zip(&free) {
@@ -175,8 +179,9 @@ fn write_hull(
         g,
         &vars,
         kept,
-        vec![Vec::new(); kept.len()],
+        blocks,
         Disjunction::Hull,
+        copy_columns,
     ))
 }
 
@@ -254,8 +259,29 @@ p[s0,j0,k0,t1,f0][0] - p[s0,j0,k0,t1,f1][0]
 zero 'slab' #9 [event 0, obstacle 0, mode 0, step 1, OneHot, one-hot: sum_i z_i = 1]: \
 -z[s0,j0,k0,t1,f0] - z[s0,j0,k0,t1,f1] + 1
 group Hull statement 0 event 0 (obstacle 0, step 1) mode 0: z[s0,j0,k0,t1,f0] (face 0), \
-z[s0,j0,k0,t1,f1] (face 1); 0 switched blocks
+z[s0,j0,k0,t1,f1] (face 1); 2 switched blocks
 "
         );
+        // The group says which rows are each face's cone and which columns its copy, so that
+        // branch and bound can read a face at the aggregate point.
+        let p = m.compile().unwrap();
+        let g = &p.groups[0];
+        let name = |j: usize| p.variables[j].name.as_str();
+        let copies: Vec<Vec<&str>> = g
+            .copies
+            .iter()
+            .map(|c| c.iter().map(|&j| name(j)).collect())
+            .collect();
+        assert_eq!(
+            copies,
+            vec![vec!["p[s0,j0,k0,t1,f0][0]"], vec!["p[s0,j0,k0,t1,f1][0]"]]
+        );
+        for (f, rows) in g.rows.iter().enumerate() {
+            assert_eq!(rows.len(), 2, "face {f}: a cone of dimension 2");
+            for &r in rows {
+                assert_eq!(p.rows[r].tags.kind, crate::program::RowKind::RiskCone);
+                assert_eq!(p.rows[r].tags.face, Some(f));
+            }
+        }
     }
 }

@@ -105,10 +105,13 @@ pub struct PendingGroup {
     pub obstacle: usize,
     /// Mode.
     pub mode: usize,
-    /// For each binary, the blocks it switches (none for the convex hull).
+    /// For each binary, the blocks it switches (for the convex hull: its face's cone on the
+    /// copy).
     pub blocks: Vec<Vec<usize>>,
     /// How the group is written.
     pub disjunction: Disjunction,
+    /// For the convex hull, per binary: the columns of its face's copy (empty for Big-M).
+    pub copies: Vec<Vec<usize>>,
 }
 
 /// The rows and columns made so far, passed from pass to pass.
