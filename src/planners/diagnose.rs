@@ -193,7 +193,13 @@ pub fn elastic_room(
     let usable = sol.is_usable();
     // The binary that switches each Big-M row.
     let mut switch = std::collections::HashMap::new();
-    for g in &el.program.groups {
+    // (A convex-hull face's rows hold trivially when its binary is 0: no Big-M to be short.)
+    for g in el
+        .program
+        .groups
+        .iter()
+        .filter(|g| g.disjunction == riskcone_dsl::Disjunction::BigM)
+    {
         for (rows, &var) in g.rows.iter().zip(&g.vars) {
             for &r in rows {
                 switch.insert(r, var);

@@ -10,9 +10,9 @@
 //! pseudo-costs of [`pseudocost`](super::pseudocost) and strong branching), with the other
 //! rules the most fractional (ties: the lowest index).
 //!
-//! The Big-M rows each binary switches ([`OneHotGroup::rows`](riskcone_dsl::OneHotGroup):
+//! The rows each binary switches ([`OneHotGroup::rows`](riskcone_dsl::OneHotGroup): Big-M
 //! nonnegative rows, or second-order cones with the binary in the head, as the risk rows of
-//! Theorem 1 are) tell more: a fractional group is *repairable* at a point when one of its
+//! Theorem 1 are; for the convex hull, below) tell more: a fractional group is *repairable* at a point when one of its
 //! faces' rows holds there
 //! with that face's binary set to 1 (the point already avoids the obstacle by that face; the
 //! most satisfied face is the repair). Groups that are not repairable are branched on first,
@@ -24,7 +24,8 @@
 //! A convex-hull group is read the same way at its aggregate point: its face `f`'s cone on the
 //! copy `q_f = [p_f; c z_f]`, with `z_f` at 1 and `p_f` replaced by `p = sum_h p_h`
 //! ([`OneHotGroup::copies`](riskcone_dsl::OneHotGroup) says which columns those are). When
-//! it holds, moving all of `p` into copy `f` satisfies the group. Without this reading, T = 8,
+//! it holds, moving all of `p` into copy `f` satisfies the group
+//! ([`Branching::move_hull_copies`], which node evaluation applies to the repaired point). Without this reading, T = 8,
 //! J = 6, seed 2 took 405 nodes and 5.3 s with the hull (Big-M: 8 nodes); with it, 14 nodes
 //! and 0.12 s (`riskcone solve` on its export).
 //!
@@ -152,6 +153,9 @@ pub(crate) struct FaceGroup {
     /// The rows each face switches, read at its repair, when all are known (see
     /// [`switched_rows`]).
     faces: Option<Vec<Vec<SwitchedRow>>>,
+    /// For a convex-hull group whose faces are known, each face's copy columns (see
+    /// [`OneHotGroup::copies`](riskcone_dsl::OneHotGroup)); empty otherwise.
+    copies: Vec<Vec<usize>>,
 }
 
 /// The branching rule with the groups it may use.
@@ -266,13 +270,7 @@ fn switched_rows(
         return None;
     }
     let hull = group.disjunction == Disjunction::Hull;
-    if hull
-        && (group.copies.len() != group.vars.len()
-            || group
-                .copies
-                .iter()
-                .any(|c| c.len() != group.copies[0].len()))
-    {
+    if hull && hull_copies(program, group).is_none() {
         return None;
     }
     let mut faces = Vec::with_capacity(group.vars.len());
@@ -332,6 +330,20 @@ fn switched_rows(
     Some(faces)
 }
 
+/// A convex-hull group's copy columns, when they are one list per binary, all of one length,
+/// within the program.
+fn hull_copies(
+    program: &ConeProgram,
+    group: &riskcone_dsl::OneHotGroup,
+) -> Option<Vec<Vec<usize>>> {
+    let copies = &group.copies;
+    let fits = copies.len() == group.vars.len()
+        && copies
+            .iter()
+            .all(|c| c.len() == copies[0].len() && c.iter().all(|&j| j < program.n));
+    fits.then(|| copies.clone())
+}
+
 impl Branching {
     /// The rule's groups: the program's one-hot groups that pass verification, or none.
     pub fn new(program: &ConeProgram, prep: &Prepared<'_>, rule: BranchingRule) -> Self {
@@ -346,13 +358,19 @@ impl Branching {
             let cones = row_cones(program);
             for g in &program.groups {
                 if let Some(vars) = verify_group(program, prep, &rows, &cones, &g.vars) {
+                    let faces = switched_rows(program, &rows, &cones, g);
+                    let copies = match (&faces, g.disjunction) {
+                        (Some(_), Disjunction::Hull) => hull_copies(program, g).unwrap_or_default(),
+                        _ => Vec::new(),
+                    };
                     for &k in &vars {
                         in_group[k as usize] = true;
                     }
                     groups.push(FaceGroup {
                         vars,
                         step: g.step.unwrap_or(usize::MAX),
-                        faces: switched_rows(program, &rows, &cones, g),
+                        faces,
+                        copies,
                     });
                 }
             }
@@ -455,6 +473,27 @@ impl Branching {
             repairable &= repairs[gi].is_some();
         }
         repairable
+    }
+
+    /// Complete a repaired point for the convex-hull groups: in each group with a repair
+    /// `f` (see [`classify`](Self::classify)), move the aggregate `p = sum_h p_h` into face
+    /// `f`'s copy and set the other copies to 0. With the binaries rounded to the repair,
+    /// the group's box and sum rows then hold, and its face's cone holds as `classify`
+    /// read it.
+    pub fn move_hull_copies(&self, repairs: &[Option<u32>], point: &mut [f64]) {
+        for (g, repair) in self.groups.iter().zip(repairs) {
+            let (Some(f), false) = (repair, g.copies.is_empty()) else {
+                continue;
+            };
+            let f = *f as usize;
+            for k in 0..g.copies[f].len() {
+                let sum: f64 = g.copies.iter().map(|c| point[c[k]]).sum();
+                for c in &g.copies {
+                    point[c[k]] = 0.0;
+                }
+                point[g.copies[f][k]] = sum;
+            }
+        }
     }
 
     /// Children of a node whose point `xint` (one value per integer) has a fractional
@@ -1159,13 +1198,20 @@ mod tests {
         let br = branching_of(&prog, BranchingRule::Auto);
         assert_eq!(br.groups.len(), 1);
         assert!(br.groups[0].faces.is_some());
-        // The relaxation's point x = -3 split evenly: p_0 = p_1 = -1.5, z_0 = z_1 = 0.5.
-        let mut v = vec![0.0; prog.n];
-        v[x.index()] = -3.0;
-        for f in 0..2 {
-            v[g.copies[f][0]] = -1.5;
-            v[g.vars[f]] = 0.5;
-        }
+        // A point of the relaxation: x = -3 split unevenly, z = (0.9, 0.1), p_0 = -3.4,
+        // p_1 = 0.4 (p_0 / z_0 = -3.8 and p_1 / z_1 = 4 lie in the box and satisfy their
+        // faces). Read at the aggregate x = -3, face 0 holds with slack 2 - 0.1 Gamma and
+        // face 1 is short by 5.
+        let point = |p0: f64, p1: f64, z0: f64| {
+            let mut v = vec![0.0; prog.n];
+            v[x.index()] = p0 + p1;
+            v[g.copies[0][0]] = p0;
+            v[g.copies[1][0]] = p1;
+            v[g.vars[0]] = z0;
+            v[g.vars[1]] = 1.0 - z0;
+            v
+        };
+        let mut v = point(-3.4, 0.4, 0.9);
         let xint: Vec<f64> = prog.integers.iter().map(|&j| v[j]).collect();
         let k_of = |f: usize| prog.integers.iter().position(|&j| j == g.vars[f]).unwrap();
         let (lo, up) = (vec![0.0; 2], vec![1.0; 2]);
@@ -1179,19 +1225,26 @@ mod tests {
             "{order:?}"
         );
         assert!((order[k_of(1)] + 5.0).abs() < 1e-9, "{order:?}");
-        // At x = 0 (inside the slab) neither face holds: no repair.
-        v[x.index()] = 0.0;
-        for f in 0..2 {
-            v[g.copies[f][0]] = 0.0;
-        }
+        // The repaired point moves all of x into face 0's copy.
+        br.move_hull_copies(&repairs, &mut v);
+        assert_eq!((v[g.copies[0][0]], v[g.copies[1][0]]), (-3.4 + 0.4, 0.0));
+        assert_eq!(v[x.index()], -3.4 + 0.4);
+        // x = -0.5 (inside the slab) from p_0 = -1.5, p_1 = 1, z = (0.5, 0.5), again a point
+        // of the relaxation: neither face holds at x, so there is no repair, and nothing
+        // moves.
+        let mut v = point(-1.5, 1.0, 0.5);
+        let xint: Vec<f64> = prog.integers.iter().map(|&j| v[j]).collect();
         let mut order = xint.clone();
         assert!(!br.classify(&v, &xint, &lo, &up, 1e-6, &mut repairs, &mut order));
         assert_eq!(repairs, vec![None]);
         assert!(
-            (order[k_of(0)] - (-1.0 - 0.1 * gamma)).abs() < 1e-9,
+            (order[k_of(0)] - (-0.5 - 0.1 * gamma)).abs() < 1e-9,
             "{order:?}"
         );
-        assert!((order[k_of(1)] + 2.0).abs() < 1e-9, "{order:?}");
+        assert!((order[k_of(1)] + 2.5).abs() < 1e-9, "{order:?}");
+        let before = v.clone();
+        br.move_hull_copies(&repairs, &mut v);
+        assert_eq!(v, before);
         // Every integer is in a group that can be repaired face by face.
         assert!(br.all_in_repairable_groups());
     }

@@ -613,6 +613,7 @@ impl<S: RelaxationSession> Worker<S> {
         for (k, row) in ctx.prep.rows.iter().enumerate() {
             self.point[row.column] = self.fixed[k];
         }
+        ctx.branching.move_hull_copies(&self.repairs, &mut self.point);
         let tol = (10.0 * ctx.options.feas_tol).min(FEASIBILITY_TOL);
         Candidate::checked(ctx.original, self.point.clone(), tol)
     }

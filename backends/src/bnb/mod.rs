@@ -37,14 +37,16 @@
 //!   than two observations per side are scored by strong branching (both children's
 //!   relaxations solved, at most 8 candidates) instead, and a strong-branching child whose
 //!   infeasibility is certified removes that side from the node.
-//!   Groups whose point already satisfies one face's Big-M rows (*repairable*) come last; a
+//!   Groups whose point already satisfies one face's rows (*repairable*: the Big-M rows, or
+//!   a convex-hull face's cone read at the aggregate point) come last; a
 //!   node whose fractional groups are all repairable tries the repaired point at once, which
 //!   settles it when it is as good as the node's bound (obstacles that do not matter at a node
 //!   are never branched on there).
 //! - **Incumbents.** A node whose point is integral within `int_tol` is rounded and the point
 //!   verified by a solve with every integer fixed at its rounded value; the incumbent's
 //!   objective is [`ConeProgram::objective_value`] at that point. A supplied
-//!   [`SolveOptions::initial_solution`] and a rounding of the root point are tried first.
+//!   [`SolveOptions::initial_solution`] and a rounding of the root point are tried first
+//!   (the rounding only where some integer is outside the repairable groups).
 //! - **Root cuts** (`cuts.rs`, programs without compiler-made one-hot groups): rounds of MIR
 //!   cuts of the linear rows (aggregated with other rows and the cones' tangents), over
 //!   integer and implied-integer columns, appended as rows of every node's relaxation when

@@ -431,9 +431,16 @@ fn check_indices(
         }
     }
     for (g, group) in groups.iter().enumerate() {
+        let copies_fit = group.copies.is_empty()
+            || (group.copies.len() == group.vars.len()
+                && group
+                    .copies
+                    .iter()
+                    .all(|c| c.len() == group.copies[0].len() && c.iter().all(|&j| j < n)));
         if group.vars.iter().any(|&v| v >= n)
             || group.rows.iter().flatten().any(|&r| r >= m)
             || group.rows.len() != group.vars.len()
+            || !copies_fit
         {
             return bad(format!("a variable or row of group {g}"));
         }

@@ -692,3 +692,34 @@ proptest! {
         let _ = read_cbf_with(&text, &plain_options());
     }
 }
+
+#[test]
+fn hull_copies_round_trip_and_a_copy_past_the_columns_is_refused() {
+    let mut m = riskcone_dsl::Model::new();
+    let z = m.add_binary_vector("z", 2).unwrap();
+    let p = m.add_vector("p", 2).unwrap();
+    m.add(z.expr().sum().eq_to(1.0)).unwrap();
+    m.minimize(riskcone_dsl::AffExpr::from(p[0]) + p[1]);
+    let mut prog = m.compile().unwrap();
+    prog.groups = vec![riskcone_dsl::OneHotGroup {
+        vars: z.iter().map(|v| v.index()).collect(),
+        rows: vec![Vec::new(), Vec::new()],
+        disjunction: riskcone_dsl::Disjunction::Hull,
+        copies: vec![vec![p[0].index()], vec![p[1].index()]],
+        ..Default::default()
+    }];
+    let back = read_cbf(&super::super::to_cbf_string(&prog).unwrap()).unwrap();
+    assert_eq!(back.groups, prog.groups);
+    // A copy column beyond the program, or a copy list per binary missing, is an error
+    // naming the group (branch and bound would index past the point).
+    for copies in [
+        vec![vec![p[0].index()], vec![prog.n]],
+        vec![vec![p[0].index()]],
+    ] {
+        prog.groups[0].copies = copies;
+        match read_cbf(&super::super::to_cbf_string(&prog).unwrap()) {
+            Err(e) => assert!(e.to_string().contains("group 0"), "{e}"),
+            Ok(_) => panic!("read a group with bad copies"),
+        }
+    }
+}
