@@ -32,6 +32,8 @@ use clarabel::solver::{
     DefaultInfo, DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 use riskcone_dsl::{Cone, ConeProgram};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Solvers (sets of rows in use) a session keeps at once.
@@ -122,6 +124,8 @@ pub struct ClarabelSession {
     refine_all: bool,
     /// Whether the last solve was cheap and ended cleanly (so a retry of it counts).
     last_cheap_settled: bool,
+    /// The cutoff node solves stop at (shared with their callbacks).
+    early_stop: Arc<EarlyStop>,
 }
 
 /// The share of a session's cheap node solves that may end uncleanly (not `Solved`, not
@@ -201,14 +205,63 @@ fn set_settings(solver: &mut DefaultSolver<f64>, settings: &DefaultSettings<f64>
     done
 }
 
-fn install_deadline(solver: &mut DefaultSolver<f64>, deadline: Option<Instant>) {
-    if let Some(deadline) = deadline {
-        solver.set_termination_callback(move |_: &DefaultInfo<f64>| Instant::now() >= deadline);
+/// Primal and dual residuals (Clarabel's, relative) at or below which a node solve may stop
+/// at the cutoff: where the iterate is this nearly feasible, the dual point's certified bound
+/// is close to the solver's dual objective, so the stop rarely has to be solved again.
+pub const CUTOFF_RESIDUAL: f64 = 1e-6;
+
+/// The cutoff of [`RelaxationSession::set_cutoff`], shared with the termination callbacks of
+/// a session's node solvers.
+#[derive(Debug)]
+struct EarlyStop {
+    /// The cutoff in the solver's objective (the program's constant left out), as `f64` bits;
+    /// `+inf`: off.
+    cutoff: AtomicU64,
+    /// Whether the last solve was stopped by the cutoff.
+    hit: AtomicBool,
+}
+
+impl EarlyStop {
+    fn off() -> Self {
+        EarlyStop {
+            cutoff: AtomicU64::new(f64::INFINITY.to_bits()),
+            hit: AtomicBool::new(false),
+        }
+    }
+
+    /// Whether the iterate of `info` is past the cutoff (and recorded as such).
+    fn passed(&self, info: &DefaultInfo<f64>) -> bool {
+        let cutoff = f64::from_bits(self.cutoff.load(Ordering::Relaxed));
+        let past = cutoff < f64::INFINITY
+            && info.iterations >= 1
+            && info.cost_dual > cutoff
+            && info.res_primal <= CUTOFF_RESIDUAL
+            && info.res_dual <= CUTOFF_RESIDUAL;
+        if past {
+            self.hit.store(true, Ordering::Relaxed);
+        }
+        past
     }
 }
 
-/// Read a finished solver's result (the point is checked by branch and bound, not here).
-fn read_result(solver: &DefaultSolver<f64>, constant: f64) -> NodeRelaxation {
+/// Stop `solver` at the deadline and, when `early` is given, at its cutoff.
+fn install_callback(
+    solver: &mut DefaultSolver<f64>,
+    deadline: Option<Instant>,
+    early: Option<Arc<EarlyStop>>,
+) {
+    if deadline.is_none() && early.is_none() {
+        return;
+    }
+    solver.set_termination_callback(move |info: &DefaultInfo<f64>| {
+        deadline.is_some_and(|d| Instant::now() >= d)
+            || early.as_ref().is_some_and(|e| e.passed(info))
+    });
+}
+
+/// Read a finished solver's result (the point is checked by branch and bound, not here);
+/// `above_cutoff`: its callback stopped it at the cutoff, not the deadline.
+fn read_result(solver: &DefaultSolver<f64>, constant: f64, above_cutoff: bool) -> NodeRelaxation {
     let sol = &solver.solution;
     let iterations = u64::from(sol.iterations);
     let finite_x = sol.x.iter().all(|v| v.is_finite());
@@ -222,10 +275,14 @@ fn read_result(solver: &DefaultSolver<f64>, constant: f64) -> NodeRelaxation {
         SolverStatus::AlmostPrimalInfeasible => (RelaxStatus::Infeasible, true),
         SolverStatus::DualInfeasible => (RelaxStatus::Unbounded, false),
         SolverStatus::AlmostDualInfeasible => (RelaxStatus::Unbounded, true),
+        SolverStatus::CallbackTerminated if above_cutoff => (RelaxStatus::AboveCutoff, false),
         SolverStatus::MaxTime | SolverStatus::CallbackTerminated => (RelaxStatus::TimeLimit, false),
         SolverStatus::Unsolved => (RelaxStatus::Failed, false),
     };
-    let has_point = matches!(status, RelaxStatus::Solved | RelaxStatus::Inexact);
+    let has_point = matches!(
+        status,
+        RelaxStatus::Solved | RelaxStatus::Inexact | RelaxStatus::AboveCutoff
+    );
     if !has_point {
         return NodeRelaxation::without_point(status, iterations, reduced);
     }
@@ -294,6 +351,7 @@ impl Relaxation for ClarabelRelaxation {
             x: vec![0.0; program.n],
             z: vec![0.0; program.m()],
             refined,
+            early_stop: Arc::new(EarlyStop::off()),
             cheap_solves: 0,
             unsettled: 0,
             refined_solves: 0,
@@ -408,7 +466,11 @@ impl ClarabelSession {
                 "the solver refuses updates of b (presolve or dropped zeros)",
             ));
         }
-        install_deadline(&mut solver, self.deadline);
+        install_callback(
+            &mut solver,
+            self.deadline,
+            Some(Arc::clone(&self.early_stop)),
+        );
         if self.solvers.len() >= KEPT_SOLVERS {
             self.solvers.remove(0);
         }
@@ -472,7 +534,7 @@ impl ClarabelSession {
     /// [`solve_node`](Self::solve_node) but for the settings the solver is left with.
     fn solve_node_once(&mut self, solver: &mut DefaultSolver<f64>) -> NodeRelaxation {
         solver.solve();
-        let r = read_result(solver, self.constant);
+        let r = read_result(solver, self.constant, self.stopped_early());
         self.last_cheap_settled = false;
         if self.refine_all {
             self.refined_solves += 1;
@@ -500,11 +562,16 @@ impl ClarabelSession {
         }
         solver.solve();
         self.refined_solves += 1;
-        let again = read_result(solver, self.constant);
+        let again = read_result(solver, self.constant, self.stopped_early());
         NodeRelaxation {
             iterations: r.iterations + again.iterations,
             ..again
         }
+    }
+
+    /// Whether the callback stopped the last node solve at the cutoff.
+    fn stopped_early(&self) -> bool {
+        self.early_stop.hit.load(Ordering::Relaxed)
     }
 
     /// Count a cheap solve that did not end cleanly; once they are too many, refine every
@@ -545,6 +612,7 @@ impl RelaxationSession for ClarabelSession {
             return NodeRelaxation::without_point(RelaxStatus::Failed, 0, false);
         }
         let mut s = self.solvers.remove(i);
+        self.early_stop.hit.store(false, Ordering::Relaxed);
         let r = self.solve_node(&mut s.solver);
         self.keep_result(&s.solver, &s.sub.full_row);
         self.solvers.insert(i, s);
@@ -575,11 +643,23 @@ impl RelaxationSession for ClarabelSession {
         else {
             return Some(NodeRelaxation::without_point(RelaxStatus::Failed, 0, false));
         };
-        install_deadline(&mut solver, self.deadline);
+        install_callback(&mut solver, self.deadline, None);
         solver.solve();
-        let r = read_result(&solver, self.constant);
+        let r = read_result(&solver, self.constant, false);
         self.keep_result(&solver, &sub.full_row);
         Some(r)
+    }
+
+    fn set_cutoff(&mut self, cutoff: f64) {
+        let off = cutoff.is_nan() || cutoff == f64::INFINITY;
+        let at = if off {
+            f64::INFINITY
+        } else {
+            cutoff - self.constant
+        };
+        self.early_stop
+            .cutoff
+            .store(at.to_bits(), Ordering::Relaxed);
     }
 
     fn x(&self) -> &[f64] {
@@ -633,6 +713,45 @@ mod tests {
         relaxation
             .setup(&problem, &SolveOptions::default(), None)
             .unwrap()
+    }
+
+    #[test]
+    fn a_solve_stops_at_the_cutoff_and_only_there() {
+        // The relaxation at k in [0, 3]; its optimum `full` from the Clarabel backend alone.
+        let base = model(0.0, 3.0);
+        let relaxed = SolveOptions {
+            relax_integers: true,
+            ..SolveOptions::default()
+        };
+        let full = Clarabel.solve(&base, &relaxed).unwrap().objective.unwrap();
+        let mut s = session(&base);
+        let plain = s.solve(&[0.0], &[3.0]);
+        assert_eq!(plain.status, RelaxStatus::Solved);
+        assert!((plain.objective - full).abs() < 1e-6);
+        // A cutoff well below the optimum: the solve stops once its dual objective passes
+        // it, with fewer iterations, its last iterates kept.
+        s.set_cutoff(full - 1.0);
+        let early = s.solve(&[0.0], &[3.0]);
+        assert_eq!(early.status, RelaxStatus::AboveCutoff);
+        assert!(
+            early.iterations < plain.iterations,
+            "{} against {}",
+            early.iterations,
+            plain.iterations
+        );
+        assert!(s.x().iter().all(|v| v.is_finite()));
+        assert!(s.z().iter().any(|&v| v != 0.0));
+        // A cutoff above the optimum is never passed; off again, the solve is the plain one.
+        s.set_cutoff(full + 1.0);
+        assert_eq!(s.solve(&[0.0], &[3.0]).status, RelaxStatus::Solved);
+        s.set_cutoff(f64::INFINITY);
+        let again = s.solve(&[0.0], &[3.0]);
+        assert_eq!(again.status, RelaxStatus::Solved);
+        assert_eq!(again.iterations, plain.iterations);
+        // Retries never stop early.
+        s.set_cutoff(full - 1.0);
+        let retried = s.retry(&[0.0], &[3.0], 0).unwrap();
+        assert_eq!(retried.status, RelaxStatus::Solved);
     }
 
     #[test]

@@ -377,6 +377,7 @@ pub(super) mod tests {
             branching: &branching,
             pseudocosts: &pseudocosts,
             options: &options,
+            incumbent: None,
         };
         f(&mut worker, &ctx)
     }

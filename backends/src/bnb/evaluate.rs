@@ -22,8 +22,9 @@
 //!   tolerances (polished), and dropped if that fails too.
 //!
 //! A result that fails its check is solved again with the session's fallback settings. The
-//! evaluation depends only on the node, never on the incumbent, so a batch of nodes can be
-//! evaluated in parallel and the results applied in a fixed order.
+//! evaluation depends only on the node and the incumbent as it stood when the node's batch
+//! was taken ([`Context::incumbent`]), so a batch of nodes can be evaluated in parallel and
+//! the results applied in a fixed order.
 
 use super::branching::{fractionality, variable_children, Branching, Target};
 use super::gap;
@@ -54,6 +55,24 @@ pub(crate) struct Context<'a> {
     pub pseudocosts: &'a PseudoCosts,
     /// The solve's options.
     pub options: &'a SolveOptions,
+    /// The incumbent's value (stored sense) when the tree's batch being evaluated was taken
+    /// (`None` for the heuristics' evaluations): a node whose bound is proven to prune
+    /// against it is closed at once, and its solve may stop at the cutoff
+    /// ([`CUTOFF_MARGIN`]).
+    pub incumbent: Option<f64>,
+}
+
+/// How far past the incumbent (relative to `max(1, |incumbent|)`) a node solve's dual
+/// objective must be before the solve stops there
+/// ([`RelaxationSession::set_cutoff`](super::relaxation::RelaxationSession::set_cutoff)):
+/// the room the dual point's certified bound has to fall short of the dual objective and
+/// still prune. A stop whose certified bound does not prune is solved again in full.
+pub const CUTOFF_MARGIN: f64 = 1e-3;
+
+/// True when a node of bound `bound` prunes against the batch's incumbent.
+fn prunes(ctx: &Context<'_>, bound: f64) -> bool {
+    ctx.incumbent
+        .is_some_and(|inc| gap::prunable(bound, inc, ctx.program.objective_constant, ctx.options))
 }
 
 /// An integer-feasible point and its objective (minimisation sense).
@@ -218,6 +237,10 @@ pub(crate) struct Worker<S> {
     pub iterations: u64,
     /// Relaxation solves (retries included) of this worker.
     pub relaxations: u64,
+    /// Node solves stopped at the cutoff whose certified bound pruned the node, and those
+    /// whose bound did not (each then solved again in full): see [`Self::stops_pay`].
+    cutoff_hits: u64,
+    cutoff_misses: u64,
     /// Some solve of this worker stopped at reduced accuracy.
     pub reduced_accuracy: bool,
     /// Relaxations that gave nothing usable even after the retries.
@@ -253,11 +276,22 @@ impl<S: RelaxationSession> Worker<S> {
             node_x: vec![0.0; n],
             iterations: 0,
             relaxations: 0,
+            cutoff_hits: 0,
+            cutoff_misses: 0,
             reduced_accuracy: false,
             failures: 0,
             rejected: 0,
             solved_point: false,
         }
+    }
+
+    /// Whether node solves still stop at the cutoff: while the stops that failed to prune
+    /// number at most half of those that pruned, plus one. A miss costs a whole solve again and a hit saves part of one,
+    /// and where the dual point's certified bound is weak (columns without finite bounds,
+    /// whose reduced costs an early iterate leaves nonzero) every stop misses: CBLIB's
+    /// `clay0204m` took 1,320 relaxations with every node stopping against 674 without.
+    fn stops_pay(&self) -> bool {
+        2 * self.cutoff_misses <= self.cutoff_hits + 2
     }
 
     /// The relaxation point of the node of the last [`evaluate`](Self::evaluate), when that
@@ -336,14 +370,16 @@ impl<S: RelaxationSession> Worker<S> {
                 }
             }
             // A constant objective bounds every node by itself, whatever the dual point.
-            RelaxStatus::Solved | RelaxStatus::Inexact if ctx.prep.constant_objective => {
+            RelaxStatus::Solved | RelaxStatus::Inexact | RelaxStatus::AboveCutoff
+                if ctx.prep.constant_objective =>
+            {
                 self.relaxed_x.copy_from_slice(self.session.x());
                 Relaxed::Point {
                     bound: ctx.program.objective_constant,
                     exact: true,
                 }
             }
-            RelaxStatus::Solved | RelaxStatus::Inexact => {
+            RelaxStatus::Solved | RelaxStatus::Inexact | RelaxStatus::AboveCutoff => {
                 self.relaxed_x.copy_from_slice(self.session.x());
                 self.masked_dual(ctx);
                 let bound = with_box(self, &mut |w, b| Relaxed::Point {
@@ -425,6 +461,21 @@ impl<S: RelaxationSession> Worker<S> {
             self.relaxations += 1;
             self.reduced_accuracy |= r.reduced_accuracy;
             let verdict = self.judge(ctx, &r, fixed);
+            if r.status == RelaxStatus::AboveCutoff {
+                // Only whether the certified bound prunes the node counts; if it does not,
+                // the node is solved again in full (the cutoff off).
+                if let Relaxed::Point { bound, .. } = verdict {
+                    if prunes(ctx, bound) {
+                        self.cutoff_hits += 1;
+                        best = verdict;
+                        best_x = Some(self.relaxed_x.clone());
+                        break;
+                    }
+                }
+                self.cutoff_misses += 1;
+                self.session.set_cutoff(f64::INFINITY);
+                continue;
+            }
             let is_point = matches!(verdict, Relaxed::Point { .. });
             let good = is_point && accept(self);
             let adopt = match (&best, &verdict) {
@@ -570,9 +621,23 @@ impl<S: RelaxationSession> Worker<S> {
                     exact: known.exact,
                 }
             }
-            None => self.relax(ctx, false, &mut |_| true),
+            None => {
+                if let Some(inc) = ctx.incumbent.filter(|_| self.stops_pay()) {
+                    self.session
+                        .set_cutoff(inc + CUTOFF_MARGIN * inc.abs().max(1.0));
+                }
+                let relaxed = self.relax(ctx, false, &mut |_| true);
+                self.session.set_cutoff(f64::INFINITY);
+                relaxed
+            }
         };
         let outcome = match relaxed {
+            // Past the incumbent: closed without branching or heuristics (no point of the
+            // node's region is better than the incumbent by more than the gap).
+            Relaxed::Point { bound, .. } if prunes(ctx, bound) => Outcome::Solved {
+                bound,
+                children: Vec::new(),
+            },
             Relaxed::Infeasible => Outcome::Infeasible,
             Relaxed::Ray(d) if node.depth == 0 => Outcome::Unbounded(d),
             Relaxed::TimeLimit => Outcome::TimedOut,
@@ -613,7 +678,8 @@ impl<S: RelaxationSession> Worker<S> {
         for (k, row) in ctx.prep.rows.iter().enumerate() {
             self.point[row.column] = self.fixed[k];
         }
-        ctx.branching.move_hull_copies(&self.repairs, &mut self.point);
+        ctx.branching
+            .move_hull_copies(&self.repairs, &mut self.point);
         let tol = (10.0 * ctx.options.feas_tol).min(FEASIBILITY_TOL);
         Candidate::checked(ctx.original, self.point.clone(), tol)
     }
@@ -965,6 +1031,81 @@ mod tests {
     use super::super::dive::tests::with_worker;
     use super::*;
     use riskcone_dsl::{CompileOptions, Model};
+
+    #[test]
+    fn stops_at_the_cutoff_end_once_misses_pass_half_the_hits_plus_one() {
+        let mut m = Model::new();
+        let a = m.add_binary("a").unwrap();
+        m.minimize(1.0 * a);
+        let p = m.compile().unwrap();
+        with_worker(&p, |w, _| {
+            // (hits, misses, still on): misses may be at most (hits + 2) / 2.
+            for (hits, misses, on) in [
+                (0, 0, true),
+                (0, 1, true),
+                (0, 2, false),
+                (2, 2, true),
+                (4, 3, true),
+                (4, 4, false),
+            ] {
+                w.cutoff_hits = hits;
+                w.cutoff_misses = misses;
+                assert_eq!(w.stops_pay(), on, "{hits} hits, {misses} misses");
+            }
+        });
+    }
+
+    #[test]
+    fn a_node_past_the_incumbent_is_closed_at_once_with_a_valid_bound() {
+        // The knapsack below: root relaxation -34/3 in the stored sense (by hand). Against an
+        // incumbent of -12 the root prunes: it is closed without children or candidate, at
+        // a bound between -12 and -34/3 (a lower bound on the relaxation's optimum). Against
+        // -11 it does not prune and is evaluated in full (bound -34/3, two children).
+        let mut m = Model::new();
+        m.set_compile_options(CompileOptions {
+            presolve: false,
+            ..Default::default()
+        });
+        let a = m.add_binary("a").unwrap();
+        let b = m.add_binary("b").unwrap();
+        let c = m.add_binary("c").unwrap();
+        m.add((4.0 * a + 3.0 * b + 3.0 * c).leq(6.0)).unwrap();
+        m.maximize(8.0 * a + 5.0 * b + 4.0 * c);
+        let p = m.compile().unwrap();
+        with_worker(&p, |w, ctx| {
+            let before = w.relaxations;
+            let past = Context {
+                incumbent: Some(-12.0),
+                ..*ctx
+            };
+            let root = w.evaluate(&Node::root(), &past, true);
+            let Outcome::Solved { bound, children } = root.outcome else {
+                panic!("root: {:?}", root.outcome);
+            };
+            assert!(children.is_empty());
+            assert!(root.candidate.is_none());
+            assert!(
+                (-12.0 - 1e-6..=-34.0 / 3.0 + 1e-6).contains(&bound),
+                "{bound}"
+            );
+            assert_eq!(
+                w.relaxations - before,
+                1,
+                "one solve, no heuristic or strong branching"
+            );
+            assert!(w.last_point().is_none());
+            let short = Context {
+                incumbent: Some(-11.0),
+                ..*ctx
+            };
+            let root = w.evaluate(&Node::root(), &short, false);
+            let Outcome::Solved { bound, children } = root.outcome else {
+                panic!("root: {:?}", root.outcome);
+            };
+            assert!((bound + 34.0 / 3.0).abs() < 1e-6, "{bound}");
+            assert_eq!(children.len(), 2);
+        });
+    }
 
     #[test]
     fn strong_branching_children_are_evaluated_from_their_known_relaxations() {

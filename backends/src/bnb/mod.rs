@@ -47,6 +47,12 @@
 //!   objective is [`ConeProgram::objective_value`] at that point. A supplied
 //!   [`SolveOptions::initial_solution`] and a rounding of the root point are tried first
 //!   (the rounding only where some integer is outside the repairable groups).
+//! - **Pruning at the cutoff.** A node whose relaxation bound prunes against the incumbent
+//!   (as it stood when the node's batch was taken) is closed at once, without branching or
+//!   heuristics; its solve may stop early, once the solver's dual objective is past the
+//!   incumbent with a nearly feasible iterate, and the node is then closed only when the
+//!   certified bound of that iterate's dual point prunes it (otherwise it is solved again in
+//!   full).
 //! - **Root cuts** (`cuts.rs`, programs without compiler-made one-hot groups): rounds of MIR
 //!   cuts of the linear rows (aggregated with other rows and the cones' tangents), over
 //!   integer and implied-integer columns, appended as rows of every node's relaxation when

@@ -65,6 +65,11 @@ pub enum RelaxStatus {
     /// The solver claims the relaxation unbounded below; [`x`](RelaxationSession::x) holds its
     /// improving ray.
     Unbounded,
+    /// Stopped once the solver's dual objective passed the cutoff of
+    /// [`set_cutoff`](RelaxationSession::set_cutoff): the point and the dual point are the last
+    /// iterates, `bound` is not to be trusted (branch and bound certifies one from the dual
+    /// point, and prunes the node only when that bound is past its incumbent).
+    AboveCutoff,
     /// The run's deadline passed during the solve.
     TimeLimit,
     /// The solver failed without a usable point.
@@ -136,13 +141,24 @@ pub trait RelaxationSession: Send {
     /// branch and bound's checks. `None` when there is no such attempt.
     fn retry(&mut self, lower: &[f64], upper: &[f64], attempt: usize) -> Option<NodeRelaxation>;
 
-    /// The primal point of the last solve or retry ([`RelaxStatus::Solved`] and
-    /// [`RelaxStatus::Inexact`]), or its improving ray ([`RelaxStatus::Unbounded`]).
+    /// Let the following [`solve`](Self::solve) calls stop early, with
+    /// [`RelaxStatus::AboveCutoff`], once the solver's dual objective (the stored minimisation
+    /// sense, the objective constant included) exceeds `cutoff` with its iterate nearly
+    /// feasible; `f64::INFINITY` turns it off. Retries never stop early. Branch and bound sets
+    /// it from its incumbent around a node's own solve only. The default ignores it (a
+    /// backend need not stop early).
+    fn set_cutoff(&mut self, cutoff: f64) {
+        let _ = cutoff;
+    }
+
+    /// The primal point of the last solve or retry ([`RelaxStatus::Solved`],
+    /// [`RelaxStatus::Inexact`] and [`RelaxStatus::AboveCutoff`]), or its improving ray
+    /// ([`RelaxStatus::Unbounded`]).
     fn x(&self) -> &[f64];
 
     /// The dual point of the last solve or retry, one entry per row of the problem's program
     /// (0 for rows left out): the multipliers ([`RelaxStatus::Solved`],
-    /// [`RelaxStatus::Inexact`]) or the infeasibility certificate
+    /// [`RelaxStatus::Inexact`], [`RelaxStatus::AboveCutoff`]) or the infeasibility certificate
     /// ([`RelaxStatus::Infeasible`]).
     fn z(&self) -> &[f64];
 }

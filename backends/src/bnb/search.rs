@@ -389,6 +389,7 @@ fn run<S: Relaxation>(
         branching: &branching,
         pseudocosts: &no_pseudocosts,
         options,
+        incumbent: None,
     };
     let mut log = NodeLog::new(options.verbose, start);
     log.header(
@@ -464,8 +465,10 @@ fn run<S: Relaxation>(
             workers.push(new_worker()?);
         }
         // Every node of the batch reads the pseudo-costs as they are now.
+        // ... and the incumbent as it is now.
         let batch_ctx = Context {
             pseudocosts: &tree.pseudocosts,
+            incumbent: tree.incumbent.as_ref().map(|c| c.value),
             ..ctx
         };
         let evaluations = evaluate_batch(&mut workers, &batch, &batch_ctx, pool.as_ref());
