@@ -12,22 +12,22 @@
 //!
 //! The rows each binary switches ([`OneHotGroup::rows`](riskcone_dsl::OneHotGroup): Big-M
 //! nonnegative rows, or second-order cones with the binary in the head, as the risk rows of
-//! Theorem 1 are; for the convex hull, below) tell more: a fractional group is *repairable* at a point when one of its
-//! faces' rows holds there
-//! with that face's binary set to 1 (the point already avoids the obstacle by that face; the
-//! most satisfied face is the repair). Groups that are not repairable are branched on first,
-//! then fractional integers outside groups, and repairable groups last; when every fractional
-//! group is repairable and every other integer integral, node evaluation tries the repaired
-//! rounding at once ([`Branching::classify`]), which usually settles the node without
-//! branching on obstacles that do not matter there.
+//! Theorem 1 are; for the convex hull, below) tell more: a fractional group is *repairable*
+//! at a point when one of its faces' rows holds there with that face's binary set to 1 (the
+//! point already avoids the obstacle by that face; the most satisfied face is the repair).
+//! Groups that are not repairable are branched on first, then fractional integers outside
+//! groups, and repairable groups last; when every fractional group is repairable and every
+//! other integer integral, node evaluation tries the repaired rounding at once
+//! ([`Branching::classify`]), which usually settles the node without branching on obstacles
+//! that do not matter there.
 //!
 //! A convex-hull group is read the same way at its aggregate point: its face `f`'s cone on the
 //! copy `q_f = [p_f; c z_f]`, with `z_f` at 1 and `p_f` replaced by `p = sum_h p_h`
 //! ([`OneHotGroup::copies`](riskcone_dsl::OneHotGroup) says which columns those are). When
 //! it holds, moving all of `p` into copy `f` satisfies the group
-//! ([`Branching::move_hull_copies`], which node evaluation applies to the repaired point). Without this reading, T = 8,
-//! J = 6, seed 2 took 405 nodes and 5.3 s with the hull (Big-M: 8 nodes); with it, 14 nodes
-//! and 0.12 s (`riskcone solve` on its export).
+//! ([`Branching::move_hull_copies`], which node evaluation applies to the repaired point).
+//! Without this reading, T = 8, J = 6, seed 2 took 405 nodes and 5.3 s with the hull (Big-M:
+//! 8 nodes); with it, 14 nodes and 0.12 s (`riskcone solve` on its export).
 //!
 //! A group is used only when the program states that exactly one of its binaries is 1 (an
 //! equality row `c * sum x = c`, or the two inequalities `sum x <= 1` and `sum x >= 1`, over

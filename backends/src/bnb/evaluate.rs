@@ -136,6 +136,10 @@ pub(crate) struct Evaluation {
     pub candidate: Option<Candidate>,
     /// Pseudo-cost observations made by strong branching at the node.
     pub observations: Vec<Observation>,
+    /// The bound is the certified bound of a solve stopped at the cutoff: below the
+    /// relaxation's value, it closes the node but measures no gain of the branching that
+    /// made it (no pseudo-cost observation).
+    pub stopped_at_cutoff: bool,
 }
 
 impl Evaluation {
@@ -144,6 +148,7 @@ impl Evaluation {
             outcome,
             candidate,
             observations: Vec::new(),
+            stopped_at_cutoff: false,
         }
     }
 }
@@ -241,6 +246,8 @@ pub(crate) struct Worker<S> {
     /// whose bound did not (each then solved again in full): see [`Self::stops_pay`].
     cutoff_hits: u64,
     cutoff_misses: u64,
+    /// The last [`relax`](Self::relax) ended with a solve stopped at the cutoff.
+    stopped_at_cutoff: bool,
     /// Some solve of this worker stopped at reduced accuracy.
     pub reduced_accuracy: bool,
     /// Relaxations that gave nothing usable even after the retries.
@@ -278,6 +285,7 @@ impl<S: RelaxationSession> Worker<S> {
             relaxations: 0,
             cutoff_hits: 0,
             cutoff_misses: 0,
+            stopped_at_cutoff: false,
             reduced_accuracy: false,
             failures: 0,
             rejected: 0,
@@ -286,10 +294,12 @@ impl<S: RelaxationSession> Worker<S> {
     }
 
     /// Whether node solves still stop at the cutoff: while the stops that failed to prune
-    /// number at most half of those that pruned, plus one. A miss costs a whole solve again and a hit saves part of one,
-    /// and where the dual point's certified bound is weak (columns without finite bounds,
-    /// whose reduced costs an early iterate leaves nonzero) every stop misses: CBLIB's
-    /// `clay0204m` took 1,320 relaxations with every node stopping against 674 without.
+    /// number at most half of those that pruned, plus one (once off, it stays off for the
+    /// rest of the solve: no stops, no new hits). A miss costs a whole solve again and a hit
+    /// saves part of one, and where the dual point's certified bound is weak (columns without
+    /// finite bounds, whose reduced costs an early iterate leaves nonzero) every stop misses:
+    /// CBLIB's `clay0204m`, whose first stops miss, took 1,320 relaxations with every node
+    /// stopping against 869 with this rule.
     fn stops_pay(&self) -> bool {
         2 * self.cutoff_misses <= self.cutoff_hits + 2
     }
@@ -456,23 +466,28 @@ impl<S: RelaxationSession> Worker<S> {
         let mut best = Relaxed::Failed;
         let mut best_x: Option<Vec<f64>> = None;
         let mut attempt = None;
+        let mut missed = false;
+        self.stopped_at_cutoff = false;
         while let Some(r) = solve(self, attempt) {
             self.iterations += r.iterations;
             self.relaxations += 1;
             self.reduced_accuracy |= r.reduced_accuracy;
             let verdict = self.judge(ctx, &r, fixed);
-            if r.status == RelaxStatus::AboveCutoff {
+            if r.status == RelaxStatus::AboveCutoff && !missed {
                 // Only whether the certified bound prunes the node counts; if it does not,
-                // the node is solved again in full (the cutoff off).
+                // the node is solved again in full (the cutoff off). A backend that stops
+                // at the cutoff again has its result judged as any inexact one.
                 if let Relaxed::Point { bound, .. } = verdict {
                     if prunes(ctx, bound) {
                         self.cutoff_hits += 1;
+                        self.stopped_at_cutoff = true;
                         best = verdict;
                         best_x = Some(self.relaxed_x.clone());
                         break;
                     }
                 }
                 self.cutoff_misses += 1;
+                missed = true;
                 self.session.set_cutoff(f64::INFINITY);
                 continue;
             }
@@ -634,10 +649,17 @@ impl<S: RelaxationSession> Worker<S> {
         let outcome = match relaxed {
             // Past the incumbent: closed without branching or heuristics (no point of the
             // node's region is better than the incumbent by more than the gap).
-            Relaxed::Point { bound, .. } if prunes(ctx, bound) => Outcome::Solved {
-                bound,
-                children: Vec::new(),
-            },
+            Relaxed::Point { bound, .. } if prunes(ctx, bound) => {
+                let mut ev = Evaluation::new(
+                    Outcome::Solved {
+                        bound,
+                        children: Vec::new(),
+                    },
+                    None,
+                );
+                ev.stopped_at_cutoff = self.stopped_at_cutoff;
+                return ev;
+            }
             Relaxed::Infeasible => Outcome::Infeasible,
             Relaxed::Ray(d) if node.depth == 0 => Outcome::Unbounded(d),
             Relaxed::TimeLimit => Outcome::TimedOut,
@@ -756,6 +778,7 @@ impl<S: RelaxationSession> Worker<S> {
                             outcome: Outcome::Infeasible,
                             candidate,
                             observations,
+                            stopped_at_cutoff: false,
                         }
                     }
                 }
@@ -764,6 +787,7 @@ impl<S: RelaxationSession> Worker<S> {
                 outcome: no_children(children, settled),
                 candidate,
                 observations,
+                stopped_at_cutoff: false,
             };
         }
         let all_fixed = !(0..self.xint.len()).any(free);
@@ -1079,6 +1103,7 @@ mod tests {
                 ..*ctx
             };
             let root = w.evaluate(&Node::root(), &past, true);
+            let stopped = root.stopped_at_cutoff;
             let Outcome::Solved { bound, children } = root.outcome else {
                 panic!("root: {:?}", root.outcome);
             };
@@ -1094,6 +1119,12 @@ mod tests {
                 "one solve, no heuristic or strong branching"
             );
             assert!(w.last_point().is_none());
+            // The solve stopped at the cutoff, so the bound says nothing of a gain.
+            assert_eq!((w.cutoff_hits, w.cutoff_misses), (1, 0));
+            assert!(stopped);
+            // The cutoff is off again for every other solve.
+            let (lo, up) = (w.lower.clone(), w.upper.clone());
+            assert_eq!(w.session.solve(&lo, &up).status, RelaxStatus::Solved);
             let short = Context {
                 incumbent: Some(-11.0),
                 ..*ctx

@@ -66,9 +66,10 @@
 //!   the same check as every other candidate.
 //! - **Parallel search** (`threads > 1`): batches of up to `threads` open nodes, taken in
 //!   selection order, are solved in parallel (node `i` of a batch on session `i`), and the
-//!   results are applied in batch order. Evaluation does not depend on the incumbent, so the
-//!   result is deterministic for a given input and thread count, and optimal within the same
-//!   tolerances whatever the count.
+//!   results are applied in batch order. Evaluation depends on the incumbent only as it stood
+//!   when the batch was taken (and on the worker's own history of stops at the cutoff), so
+//!   the result is deterministic for a given input and thread count, and optimal within the
+//!   same tolerances whatever the count.
 //!
 //! # What "optimal" means
 //! Work is in the stored minimisation (`objective_sign *` the user's objective). A node is
@@ -80,11 +81,13 @@
 //! A node's bound is the smaller of its relaxation's primal and dual objectives (and at least
 //! its parent's; on a badly scaled program, whose entries of `A` within a row or a column span
 //! more than 1e8, and for a relaxation point that fails the point check, the certified bound
-//! of its dual point instead), raised to the next value an integer point can have when the
-//! objective's values lie on a grid (`objective.rs`: integer columns, or a column an equality defines
-//! from integers, with commensurable coefficients). The reported `bound` is the smallest of the open nodes' bounds, the closed
-//! nodes' `bound + tol` and the incumbent; with the tree exhausted it is within `allowed` of
-//! the incumbent, so [`Status::Optimal`] comes with a gap that meets one of the tolerances.
+//! of its dual point instead, as for a solve stopped at the cutoff), raised to the next
+//! value an integer point can have when the objective's values lie on a grid
+//! (`objective.rs`: integer columns, or a column an equality defines from integers, with
+//! commensurable coefficients). The reported `bound` is the smallest of the open nodes'
+//! bounds, the closed nodes' bounds and the incumbent; with the tree exhausted it is within
+//! `allowed` of the incumbent, so [`Status::Optimal`] comes with a gap that meets one of the
+//! tolerances.
 //!
 //! # Limits and failures
 //! - Node limit ([`SolveOptions::node_limit`]; nodes are relaxations solved in the tree) and

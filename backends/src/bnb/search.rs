@@ -152,7 +152,7 @@ impl Tree {
             self.pseudocosts.record(o);
         }
         if let (Some(o), Outcome::Solved { bound, .. }) = (&node.origin, &ev.outcome) {
-            if o.parent_bound.is_finite() && bound.is_finite() {
+            if o.parent_bound.is_finite() && bound.is_finite() && !ev.stopped_at_cutoff {
                 self.pseudocosts.record(&Observation {
                     k: o.k,
                     side: o.side,
