@@ -270,7 +270,7 @@ fn switched_rows(
         return None;
     }
     let hull = group.disjunction == Disjunction::Hull;
-    if hull && hull_copies(program, group).is_none() {
+    if hull && !hull_copies_fit(program, group) {
         return None;
     }
     let mut faces = Vec::with_capacity(group.vars.len());
@@ -330,18 +330,14 @@ fn switched_rows(
     Some(faces)
 }
 
-/// A convex-hull group's copy columns, when they are one list per binary, all of one length,
+/// Whether a convex-hull group's copy columns are one list per binary, all of one length,
 /// within the program.
-fn hull_copies(
-    program: &ConeProgram,
-    group: &riskcone_dsl::OneHotGroup,
-) -> Option<Vec<Vec<usize>>> {
+fn hull_copies_fit(program: &ConeProgram, group: &riskcone_dsl::OneHotGroup) -> bool {
     let copies = &group.copies;
-    let fits = copies.len() == group.vars.len()
+    copies.len() == group.vars.len()
         && copies
             .iter()
-            .all(|c| c.len() == copies[0].len() && c.iter().all(|&j| j < program.n));
-    fits.then(|| copies.clone())
+            .all(|c| c.len() == copies[0].len() && c.iter().all(|&j| j < program.n))
 }
 
 impl Branching {
@@ -359,8 +355,9 @@ impl Branching {
             for g in &program.groups {
                 if let Some(vars) = verify_group(program, prep, &rows, &cones, &g.vars) {
                     let faces = switched_rows(program, &rows, &cones, g);
+                    // Known hull faces imply copies that fit (`switched_rows` checked them).
                     let copies = match (&faces, g.disjunction) {
-                        (Some(_), Disjunction::Hull) => hull_copies(program, g).unwrap_or_default(),
+                        (Some(_), Disjunction::Hull) => g.copies.clone(),
                         _ => Vec::new(),
                     };
                     for &k in &vars {

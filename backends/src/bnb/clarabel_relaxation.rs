@@ -4,7 +4,9 @@
 //! the two conditions under which `update_b` is allowed; an update keeps the equilibration and
 //! the symbolic factorisation of the KKT system, so a node costs only its interior-point
 //! iterations. Node solves skip Clarabel's iterative refinement while the session's solves end
-//! cleanly, and fall back on it where they do not (`ClarabelSession::solve_node`). A retry
+//! cleanly, and fall back on it where they do not (`ClarabelSession::solve_node`). Their
+//! termination callback also stops them at the cutoff branch and bound sets
+//! ([`RelaxationSession::set_cutoff`]; [`CUTOFF_RESIDUAL`]). A retry
 //! builds a fresh solver on the node's data with the settings of
 //! [`retry_settings`](crate::clarabel_backend::retry_settings) (tighter tolerances; no
 //! equilibration; shorter steps and more iterations; stronger regularisation).

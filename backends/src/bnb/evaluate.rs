@@ -1056,6 +1056,22 @@ mod tests {
     use super::*;
     use riskcone_dsl::{CompileOptions, Model};
 
+    /// max 8a + 5b + 4c, 4a + 3b + 3c <= 6, binaries, presolve off (no coefficient can be
+    /// tightened: each binary's rest reaches 6 or more).
+    fn knapsack() -> riskcone_dsl::ConeProgram {
+        let mut m = Model::new();
+        m.set_compile_options(CompileOptions {
+            presolve: false,
+            ..Default::default()
+        });
+        let a = m.add_binary("a").unwrap();
+        let b = m.add_binary("b").unwrap();
+        let c = m.add_binary("c").unwrap();
+        m.add((4.0 * a + 3.0 * b + 3.0 * c).leq(6.0)).unwrap();
+        m.maximize(8.0 * a + 5.0 * b + 4.0 * c);
+        m.compile().unwrap()
+    }
+
     #[test]
     fn stops_at_the_cutoff_end_once_misses_pass_half_the_hits_plus_one() {
         let mut m = Model::new();
@@ -1081,21 +1097,12 @@ mod tests {
 
     #[test]
     fn a_node_past_the_incumbent_is_closed_at_once_with_a_valid_bound() {
-        // The knapsack below: root relaxation -34/3 in the stored sense (by hand). Against an
-        // incumbent of -12 the root prunes: it is closed without children or candidate, at
-        // a bound between -12 and -34/3 (a lower bound on the relaxation's optimum). Against
-        // -11 it does not prune and is evaluated in full (bound -34/3, two children).
-        let mut m = Model::new();
-        m.set_compile_options(CompileOptions {
-            presolve: false,
-            ..Default::default()
-        });
-        let a = m.add_binary("a").unwrap();
-        let b = m.add_binary("b").unwrap();
-        let c = m.add_binary("c").unwrap();
-        m.add((4.0 * a + 3.0 * b + 3.0 * c).leq(6.0)).unwrap();
-        m.maximize(8.0 * a + 5.0 * b + 4.0 * c);
-        let p = m.compile().unwrap();
+        // The knapsack: root relaxation -34/3 in the stored sense (by hand, see the test
+        // below). Against an incumbent of -12 the root prunes: it is closed without children
+        // or candidate, at a bound between -12 and -34/3 (a lower bound on the relaxation's
+        // optimum). Against -11 it does not prune and is evaluated in full (bound -34/3, two
+        // children).
+        let p = knapsack();
         with_worker(&p, |w, ctx| {
             let before = w.relaxations;
             let past = Context {
@@ -1140,22 +1147,11 @@ mod tests {
 
     #[test]
     fn strong_branching_children_are_evaluated_from_their_known_relaxations() {
-        // max 8a + 5b + 4c, 4a + 3b + 3c <= 6, binaries (no coefficient can be tightened:
-        // each binary's rest reaches 6 or more). By hand: the relaxation takes the best
-        // ratios a (2), then b = 2/3 (value 34/3); b = 0 gives a = 1, c = 2/3 (value 32/3),
-        // b = 1 leaves 3 for a = 3/4 (value 11; strong branching does not propagate).
-        // Strong branching on b solves both children at the root.
-        let mut m = Model::new();
-        m.set_compile_options(CompileOptions {
-            presolve: false,
-            ..Default::default()
-        });
-        let a = m.add_binary("a").unwrap();
-        let b = m.add_binary("b").unwrap();
-        let c = m.add_binary("c").unwrap();
-        m.add((4.0 * a + 3.0 * b + 3.0 * c).leq(6.0)).unwrap();
-        m.maximize(8.0 * a + 5.0 * b + 4.0 * c);
-        let p = m.compile().unwrap();
+        // The knapsack. By hand: the relaxation takes the best ratios a (2), then b = 2/3
+        // (value 34/3); b = 0 gives a = 1, c = 2/3 (value 32/3), b = 1 leaves 3 for a = 3/4
+        // (value 11; strong branching does not propagate). Strong branching on b solves both
+        // children at the root.
+        let p = knapsack();
         with_worker(&p, |w, ctx| {
             let root = w.evaluate(&Node::root(), ctx, true);
             let Outcome::Solved { bound, children } = root.outcome else {
