@@ -62,7 +62,7 @@
 //!   is no incumbent (rounding upwards, by locks, by fractionality; then towards the
 //!   incumbent), RENS around a node's point, and RINS around the incumbent and a node's point
 //!   once there is one; within a budget of node evaluations and interior-point
-//!   iterations (1000 node evaluations plus a fifth of the tree's nodes). Their points pass
+//!   iterations (20 node evaluations plus a fifth of the tree's nodes). Their points pass
 //!   the same check as every other candidate.
 //! - **Parallel search** (`threads > 1`): batches of up to `threads` open nodes, taken in
 //!   selection order, are solved in parallel (node `i` of a batch on session `i`), and the
