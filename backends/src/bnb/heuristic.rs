@@ -72,8 +72,8 @@ pub(crate) fn initial_incumbent<S: RelaxationSession>(
 /// It was 1000, which let the heuristics spend twenty times the tree's work before the tree
 /// had earned any: on the synthetic T = 30, J = 6 scenes (1,100-1,200 binaries, relaxations of
 /// about 55 ms) the first dive, due at node 50, took 18.6 of the 20 s while the tree's 51
-/// nodes took 1.4 s, and no scene was decided. At 20 all three are proven infeasible, in 9.3,
-/// 8.3 and 6.2 s (221, 203 and 128 nodes), and CBLIB's instances do no more work (`clay0204m`
+/// nodes took 1.4 s, and no scene was decided. At 20 all three are proven infeasible, in 9.2,
+/// 8.3 and 6.5 s (221, 203 and 128 nodes), and CBLIB's instances do no more work (`clay0204m`
 /// 869 to 729 relaxations, `stolpe07-8.1flowc` 1,943 to 1,803, `tls4` 14,618 to 14,302, the
 /// others the same or fewer; the same optima).
 const BASE_EVALUATIONS: u64 = 20;
