@@ -5,7 +5,7 @@
 """Solve CBF files written by riskcone with SCIP and CPLEX, one thread each, and time them.
 
 Usage: python3 benches/compare_solvers.py FILE.cbf... [--repeat N] [--gap REL] [--json]
-                                          [--solvers scip,cplex] [--time-limit S]
+                                          [--solvers scip,cplex] [--time-limit S] [--root]
 
 Each file is read by the CBF reader of tests/scip_cbf.py (written from the format's
 specification, independent of riskcone's Rust reader) and solved N times (default 5) by
@@ -16,6 +16,13 @@ specification, independent of riskcone's Rust reader) and solved N times (defaul
 with REL = 1e-6 by default and all solver output off. Only the optimise call is timed (a
 wall clock and the process's CPU time around `optimize()` / `solve()`), the model is built
 anew for every repeat. On a machine shared with other work the CPU time is the fairer figure.
+
+With --root each file is solved once per solver, to the end of its root node only, and the
+bound there is printed instead of times: the root strengthening (presolve, probing, cuts) of
+each solver, to set beside riskcone's root relaxation. CPLEX: mip.limits.nodes 0, the best
+bound; SCIP: limits/nodes 1, the dual bound (which includes what its strong branching at the
+root proved). With --json: {"file", "scip_root", "cplex_root", "notes"}, bounds in the file's
+sense (constant term included).
 
 Output: a table, or with --json one JSON list with an object per file:
   {"file", "scip_s", "scip_cpu_s", "scip_obj", "scip_status", "scip_nodes", "scip_times_s",
@@ -178,6 +185,48 @@ def solve_scip(d, gap, time_limit):
     return elapsed, objective, status, model.getNNodes()
 
 
+def root_cplex(d):
+    """CPLEX's bound at the end of its root node (presolve, probing, cuts; no branching)."""
+    c, constant = build_cplex(d)
+    c.parameters.threads.set(1)
+    c.parameters.mip.limits.nodes.set(0)
+    c.solve()
+    return c.solution.MIP.get_best_objective() + constant
+
+
+def root_scip(d):
+    """SCIP's dual bound after its root node."""
+    model = build_model(d)
+    model.hideOutput()
+    model.setParam("parallel/maxnthreads", 1)
+    model.setParam("lp/threads", 1)
+    model.setParam("limits/nodes", 1)
+    model.optimize()
+    return model.getDualbound()
+
+
+def roots(path, solvers):
+    """Each solver's root bound on one file (None with a note where it cannot run)."""
+    d = parse_cbf(path)
+    result = {"file": path, "scip_root": None, "cplex_root": None, "notes": []}
+    for label, module, run in (("scip", "pyscipopt", root_scip), ("cplex", "cplex", root_cplex)):
+        if label not in solvers:
+            continue
+        if not available(module):
+            result["notes"].append(f"{label}: {module} is not installed")
+            continue
+        if label == "cplex":
+            n, m = cplex_size(d)
+            if n > CPLEX_CE_LIMIT or m > CPLEX_CE_LIMIT:
+                result["notes"].append(f"cplex: skipped, {n} variables and {m} constraints")
+                continue
+        try:
+            result[f"{label}_root"] = run(d)
+        except Exception as e:  # no bound (infeasible at the root, size limit)
+            result["notes"].append(f"{label}: {e}")
+    return result
+
+
 def available(module):
     try:
         __import__(module)
@@ -242,7 +291,7 @@ def fmt_obj(v):
 
 def main(argv):
     args = argv[1:]
-    repeat, gap, as_json, time_limit = 5, 1e-6, False, 600.0
+    repeat, gap, as_json, time_limit, root = 5, 1e-6, False, 600.0, False
     solvers = {"scip", "cplex"}
     files = []
     i = 0
@@ -264,6 +313,9 @@ def main(argv):
             elif a == "--json":
                 as_json = True
                 i += 1
+            elif a == "--root":
+                root = True
+                i += 1
             elif a.startswith("--"):
                 raise ValueError(f"unknown option {a}")
             else:
@@ -277,12 +329,23 @@ def main(argv):
     results = []
     for path in files:
         try:
-            results.append(compare(path, repeat, gap, time_limit, solvers))
+            if root:
+                results.append(roots(path, solvers))
+            else:
+                results.append(compare(path, repeat, gap, time_limit, solvers))
         except (CbfError, ValueError, OSError) as e:
             print(f"cannot read {path}: {e}", file=sys.stderr)
             return 2
     if as_json:
         print(json.dumps(results))
+        return 0
+    if root:
+        print(f"{'file':<32} {'SCIP root bound':>16} {'CPLEX root bound':>17}")
+        for r in results:
+            print(f"{os.path.basename(r['file']):<32} {fmt_obj(r['scip_root']):>16} "
+                  f"{fmt_obj(r['cplex_root']):>17}")
+            for note in r["notes"]:
+                print(f"  note: {note}")
         return 0
     print(f"{'file':<32} {'SCIP ms':>9} {'(CPU)':>9} {'SCIP objective':>16} {'CPLEX ms':>9} "
           f"{'(CPU)':>9} {'CPLEX objective':>16}")
