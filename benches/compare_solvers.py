@@ -185,6 +185,10 @@ def solve_scip(d, gap, time_limit):
     return elapsed, objective, status, model.getNNodes()
 
 
+# Magnitudes from which SCIP (1e20) and CPLEX (1e75, 1e20 for its bounds) mean infinity.
+SOLVER_INFINITY = 1e20
+
+
 def root_cplex(d):
     """CPLEX's bound at the end of its root node (presolve, probing, cuts; no branching)."""
     c, constant = build_cplex(d)
@@ -221,9 +225,16 @@ def roots(path, solvers):
                 result["notes"].append(f"cplex: skipped, {n} variables and {m} constraints")
                 continue
         try:
-            result[f"{label}_root"] = run(d)
+            bound = run(d)
         except Exception as e:  # no bound (infeasible at the root, size limit)
             result["notes"].append(f"{label}: {e}")
+            continue
+        # Both solvers report an infeasible or unbounded root by their infinity (1e20, 1e75).
+        if math.isfinite(bound) and abs(bound) < SOLVER_INFINITY:
+            result[f"{label}_root"] = bound
+        else:
+            result["notes"].append(f"{label}: no finite root bound ({bound:g}): infeasible or "
+                                   "unbounded at the root")
     return result
 
 
