@@ -20,9 +20,10 @@ anew for every repeat. On a machine shared with other work the CPU time is the f
 With --root each file is solved once per solver, to the end of its root node only, and the
 bound there is printed instead of times: the root strengthening (presolve, probing, cuts) of
 each solver, to set beside riskcone's root relaxation. CPLEX: mip.limits.nodes 0, the best
-bound; SCIP: limits/nodes 1, the dual bound (which includes what its strong branching at the
-root proved). With --json: {"file", "scip_root", "cplex_root", "notes"}, bounds in the file's
-sense (constant term included).
+bound; SCIP: limits/nodes 1, the dual bound at the end of its first root (which includes what
+its strong branching there proved; no restart). --repeat, --gap and --time-limit do not apply
+(no time limit is set). With --json: {"file", "scip_root", "cplex_root", "notes"}, bounds in
+the file's sense (constant term included).
 
 Output: a table, or with --json one JSON list with an object per file:
   {"file", "scip_s", "scip_cpu_s", "scip_obj", "scip_status", "scip_nodes", "scip_times_s",
