@@ -8,7 +8,9 @@
 //! - one planner measured on a small synthetic scene: the reported optimum is the planner's
 //!   (`planners::solve`), the root relaxation bounds it from below;
 //! - compare_solvers.py on CBF files with optima worked out by hand (a second-order cone and a
-//!   rotated cone), and on the small synthetic planner against riskcone's optimum. SCIP
+//!   rotated cone), its `--root` bounds between the relaxation and the optimum worked out by
+//!   hand (either sense, a constant term, an infeasible root), and on the small synthetic
+//!   planner against riskcone's optimum. SCIP
 //!   (pyscipopt) is required under `CI=true` (the CI script installs it), CPLEX is optional;
 //!   otherwise a missing solver prints a note and the check passes.
 
@@ -375,4 +377,111 @@ fn compare_script_agrees_with_the_planners_optimum() {
         );
     }
     std::fs::remove_file(file).ok();
+}
+
+/// `compare_solvers.py --root --json` on `files`: per file, the SCIP and CPLEX root bounds
+/// and the notes.
+fn root_bounds(files: &[PathBuf]) -> Vec<(Option<f64>, Option<f64>, Vec<String>)> {
+    let out = Command::new("python3")
+        .arg(root().join("benches/compare_solvers.py"))
+        .args(files)
+        .args(["--root", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            let notes = r["notes"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|n| n.as_str().unwrap().to_string())
+                .collect();
+            (r["scip_root"].as_f64(), r["cplex_root"].as_f64(), notes)
+        })
+        .collect()
+}
+
+#[test]
+fn compare_script_root_bounds_lie_between_the_relaxation_and_the_optimum() {
+    let Some((_, cplex)) = solvers() else { return };
+    // min -(x + y) over the disc ||(x, y)|| <= 2.5: with x, y integer the optimum is -3 and the
+    // relaxation -2.5 sqrt 2 (by hand, as above); continuous, both are -2.5 sqrt 2. A root
+    // bound is at least the relaxation and at most the optimum. Maximising x + y + 10 instead
+    // (the file's sense and constant): optimum 13, relaxation 10 + 2.5 sqrt 2, the root bound
+    // between them.
+    let disc = |integer: bool, maximize: bool| {
+        let mut m = Model::new();
+        let (x, y) = if integer {
+            (
+                m.add_integer("x", -5.0, 5.0).unwrap(),
+                m.add_integer("y", -5.0, 5.0).unwrap(),
+            )
+        } else {
+            (
+                m.add_bounded("x", -5.0, 5.0).unwrap(),
+                m.add_bounded("y", -5.0, 5.0).unwrap(),
+            )
+        };
+        m.add(norm2(vec![AffExpr::from(x), AffExpr::from(y)]).leq(2.5))
+            .unwrap();
+        if maximize {
+            m.maximize(x + y + 10.0);
+        } else {
+            m.minimize(-(x + y));
+        }
+        m.compile().unwrap()
+    };
+    // x >= 1 and x <= 0 with x integer: no root bound at all.
+    let mut m = Model::new();
+    let x = m.add_integer("x", -5.0, 5.0).unwrap();
+    m.add((1.0 * x).geq(1.0)).unwrap();
+    m.add((1.0 * x).leq(0.0)).unwrap();
+    m.minimize(1.0 * x);
+    let files = [
+        write_temp("root_int.cbf", &disc(true, false)),
+        write_temp("root_cont.cbf", &disc(false, false)),
+        write_temp("root_infeasible.cbf", &m.compile().unwrap()),
+        write_temp("root_max.cbf", &disc(true, true)),
+    ];
+    let relaxation = -2.5 * 2f64.sqrt();
+    let rows = root_bounds(&files);
+    assert_eq!(rows.len(), 4);
+    let within = |b: Option<f64>, lo: f64, hi: f64| {
+        b.is_some_and(|b| b >= lo - 1e-6 * (1.0 + lo.abs()) && b <= hi + 1e-6 * (1.0 + hi.abs()))
+    };
+    let mut solvers_run = vec![0];
+    if cplex {
+        solvers_run.push(1);
+    }
+    for &s in &solvers_run {
+        let pick = |r: &(Option<f64>, Option<f64>, Vec<String>)| if s == 0 { r.0 } else { r.1 };
+        assert!(within(pick(&rows[0]), relaxation, -3.0), "{:?}", rows[0]);
+        assert!(
+            within(pick(&rows[1]), relaxation, relaxation),
+            "{:?}",
+            rows[1]
+        );
+        assert!(pick(&rows[2]).is_none(), "{:?}", rows[2]);
+        assert!(
+            within(pick(&rows[3]), 13.0, 10.0 - relaxation),
+            "{:?}",
+            rows[3]
+        );
+    }
+    assert!(
+        rows[2].2.iter().any(|n| n.contains("no finite root bound")),
+        "{:?}",
+        rows[2].2
+    );
+    for f in files {
+        std::fs::remove_file(f).ok();
+    }
 }
