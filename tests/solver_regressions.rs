@@ -466,3 +466,53 @@ fn a_badly_scaled_unbounded_program_finds_its_feasible_point() {
     // The point is found within a few nodes, and then bounds every other node.
     assert!(sol.stats.nodes < 100, "{}", sol.stats.nodes);
 }
+
+/// Found by a cross-check against SCIP and CPLEX on generated equality knapsacks: seven
+/// nonnegative columns, the integers x0..x5 in `9.4 x0 + 4.95 x1 + 8.03 x2 + 10.2 x3 + 4.61 x4
+/// + 5.47 x5 = 71.1` (and `61.8 x0 <= 2470`), the cone `177 x6 >= |2.65 x4 - 12.9|`, minimise
+/// `66.7 x6`. Branch and bound found the optimum but ended `numerical_error` after 2,808
+/// nodes: at nodes whose integers were all fixed off the equality, Clarabel's infeasibility
+/// certificate carried round-off multipliers on the cone, which beside `x6`'s uncapped side
+/// hid the proof (now tried again without them, `certifies_infeasible`), and propagation
+/// did not see the contradiction because a row that rounded its own integers was not
+/// looked at again (now it is, `propagate.rs`).
+const EQUALITY_KNAPSACK: &str = "VER\n3\nOBJSENSE\nMIN\nVAR\n7 1\nL+ 7\nINT\n6\n0\n1\n2\n3\n4\n5\n\
+CON\n4 3\nL- 1\nL= 1\nQ 2\nOBJACOORD\n1\n6 66.7\nACOORD\n9\n1 3 10.2\n1 0 9.4\n0 0 61.8\n\
+1 4 4.61\n1 1 4.95\n3 4 2.65\n1 2 8.03\n1 5 5.47\n2 6 177.0\nBCOORD\n3\n0 -2470.0\n1 -71.1\n\
+3 -12.9\n";
+
+#[test]
+fn an_equality_knapsack_over_integers_is_decided() {
+    // By brute force, in hundredths so that the equality is exact: every integer point of
+    // 940 x0 + 495 x1 + 803 x2 + 1020 x3 + 461 x4 + 547 x5 = 7110, the best |2.65 x4 - 12.9|.
+    let mut best = f64::INFINITY;
+    for x0 in 0..=7 {
+        for x1 in 0..=14 {
+            for x2 in 0..=8 {
+                for x3 in 0..=6 {
+                    for x4 in 0..=15 {
+                        let used = 940 * x0 + 495 * x1 + 803 * x2 + 1020 * x3 + 461 * x4;
+                        let rest = 7110 - used;
+                        if rest >= 0 && rest % 547 == 0 {
+                            best = best.min((2.65 * f64::from(x4) - 12.9).abs());
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let want = 66.7 * best / 177.0;
+    let p = read(EQUALITY_KNAPSACK);
+    let sol = BranchAndBound::new()
+        .solve(
+            &p,
+            &SolveOptions {
+                rel_gap: 1e-6,
+                ..SolveOptions::default()
+            },
+        )
+        .unwrap();
+    assert_eq!(sol.status, Status::Optimal, "{sol:?}");
+    let got = sol.objective.unwrap();
+    assert!((got - want).abs() <= 1e-6 * want, "{got} against {want}");
+}

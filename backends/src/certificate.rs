@@ -275,6 +275,32 @@ pub fn certifies_infeasible(program: &ConeProgram, z: &[f64], bounds: &VariableB
     if z.len() != program.m() || bounds.lower.len() != n || bounds.upper.len() != n {
         return false;
     }
+    if farkas_holds(program, z, bounds) {
+        return true;
+    }
+    // An interior-point solver's certificate keeps every cone's multipliers slightly inside
+    // `K*`, round-off where the exact certificate has 0; beside a side of the box that is
+    // only capped at the radius, such an entry alone can outweigh the proof. Any point of
+    // `K*` is a candidate, so the same check is tried on `z` with those entries at 0.
+    let largest = z
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    let cleaned: Vec<f64> = z
+        .iter()
+        .map(|&v| {
+            if v.abs() <= RAY_NOISE * largest {
+                0.0
+            } else {
+                v
+            }
+        })
+        .collect();
+    cleaned != z && farkas_holds(program, &cleaned, bounds)
+}
+
+/// [`certifies_infeasible`]'s check of one candidate `z` (of the right length).
+fn farkas_holds(program: &ConeProgram, z: &[f64], bounds: &VariableBox<'_>) -> bool {
     let z = dual_point(program, z);
     let atz = transpose_times(&program.a, &z);
     let radius = CERTIFICATE_RADIUS * magnitude(program, bounds);
@@ -342,8 +368,8 @@ pub fn improving_ray(
     })
 }
 
-/// Entries of a ray below this fraction of its largest are taken for round-off by
-/// [`improving_ray`]'s second try.
+/// Entries of a ray or a dual point below this fraction of its largest are taken for
+/// round-off by the second tries of [`improving_ray`] and [`certifies_infeasible`].
 pub const RAY_NOISE: f64 = 1e-7;
 
 /// [`improving_ray`]'s checks of one direction.
@@ -609,6 +635,51 @@ fn integral_integer_part(d: &mut [f64], integers: &[usize]) -> Option<()> {
 mod tests {
     use super::*;
     use riskcone_dsl::{norm2, AffExpr, Model};
+
+    #[test]
+    fn round_off_multipliers_do_not_hide_an_infeasibility_proof() {
+        // x <= 1, x >= 1.01 and y >= 0 with y free above: (1, 1, 0) proves it by
+        // 1 - 1.01 < 0. A solver's certificate also carries 1e-8 on y's row (inside K*, as an
+        // interior point's do): beside y's side capped at the radius (1e6 times the
+        // magnitude 1.01), that entry lowers the box term by 1e-8 * 1.01e6 = 0.0101, more
+        // than the proof's margin of 0.01.
+        let mut m = Model::new();
+        let x = m.add_var("x").unwrap();
+        let y = m.add_var("y").unwrap();
+        m.add((1.0 * x).leq(1.0)).unwrap();
+        m.add((1.0 * x).geq(1.01)).unwrap();
+        m.add((1.0 * y).geq(0.0)).unwrap();
+        m.minimize(x + y);
+        let p = m.compile().unwrap();
+        let open = VariableBox {
+            lower: &[f64::NEG_INFINITY; 2],
+            upper: &[f64::INFINITY; 2],
+        };
+        // Which of the three rows is which, from the program itself.
+        let row_of = |col: usize, sign: f64, b: f64| {
+            (0..p.m())
+                .find(|&r| {
+                    p.a.triplets()
+                        .any(|(i, j, v)| i == r && j == col && v == sign)
+                        && p.b[r] == b
+                })
+                .unwrap()
+        };
+        let mut z = vec![0.0; p.m()];
+        z[row_of(x.index(), 1.0, 1.0)] = 1.0;
+        z[row_of(x.index(), -1.0, -1.01)] = 1.0;
+        assert!(certifies_infeasible(&p, &z, &open));
+        let noisy_row = row_of(y.index(), -1.0, 0.0);
+        z[noisy_row] = 1e-8;
+        assert!(!farkas_holds(&p, &z, &open), "the noisy point alone fails");
+        assert!(
+            certifies_infeasible(&p, &z, &open),
+            "its cleaned copy passes"
+        );
+        // Above RAY_NOISE of the largest entry the multiplier is not round-off: no proof.
+        z[noisy_row] = 1e-6;
+        assert!(!certifies_infeasible(&p, &z, &open));
+    }
 
     #[test]
     fn dual_projection_lands_in_the_cone_exactly() {

@@ -362,9 +362,14 @@ impl Propagator {
             if lo.is_finite() {
                 self.tighten(r, -1.0, -lo, lower, upper, &mut trail)?;
             }
+            // A row is not woken by its own tightenings, which its sides already account for,
+            // except where an integer's bound was rounded: the rounded bound raises the row's
+            // least activity beyond what the other entries were tightened against (an
+            // equality with integer columns can become infeasible by that alone).
+            let rounded = trail.wake.iter().any(|&j| self.integer[j]);
             for &j in &trail.wake {
                 for &q in &self.col_rows[j] {
-                    if q as usize != r && !queued[q as usize] {
+                    if (q as usize != r || rounded) && !queued[q as usize] {
                         queued[q as usize] = true;
                         queue.push_back(q);
                     }
@@ -601,6 +606,26 @@ mod tests {
         let mut lower = vec![-1e15; 2];
         let mut upper = vec![1e15; 2];
         assert!(run(&p, &mut lower, &mut upper).is_err());
+    }
+
+    #[test]
+    fn an_integer_rounded_by_its_own_row_wakes_the_row_again() {
+        // 1.3 x + 2.9 y = 4 with x, y integers in [0, 5] has no solution (y = 0: x = 3.08;
+        // y = 1: x = 0.85). By hand, one pass over the row: x <= 3 and y <= 1 (its <= side),
+        // then x >= 1 (1.3 x >= 4 - 2.9) and y >= 1 (2.9 y >= 4 - 3.9, rounded up). Only a
+        // second pass of the same row, with y = 1, finds x <= 0.85 < 1.
+        let mut m = Model::new();
+        let x = m.add_integer("x", 0.0, 5.0).unwrap();
+        let y = m.add_integer("y", 0.0, 5.0).unwrap();
+        m.add((1.3 * x + 2.9 * y).eq_to(4.0)).unwrap();
+        m.minimize(x + y);
+        let p = m.compile().unwrap();
+        let mut lower = vec![0.0; 2];
+        let mut upper = vec![5.0; 2];
+        assert!(
+            run(&p, &mut lower, &mut upper).is_err(),
+            "{lower:?} {upper:?}"
+        );
     }
 
     #[test]
