@@ -110,18 +110,25 @@ fn activity_step(coefs: &[f64], all_integer: bool) -> Option<f64> {
         return None;
     }
     let smallest = coefs.iter().fold(f64::INFINITY, |m, a| m.min(a.abs()));
-    for scale in [1.0, 1.0 / smallest] {
+    // The coefficients as they are, then in units of the smallest, so that a row such as
+    // `0.0729 x - 0.0729 y = 0.0364` is seen to have integral coefficients. A multiple is taken
+    // only when it is exact: `k * unit - |a|` is 0 with one rounding (a fused multiply-add),
+    // so `k * unit == |a|` in exact arithmetic and the activity is exactly `unit` times an
+    // integer (a quotient that merely rounds to `k` could be off by one unit in the last
+    // place, which times a large integer value is not round-off any more).
+    for unit in [1.0, smallest] {
         let scaled: Option<Vec<f64>> = coefs
             .iter()
             .map(|a| {
-                let v = (a * scale).abs();
-                (v == v.round() && v < 2f64.powi(53) && v >= 1.0).then_some(v)
+                let k = (a / unit).abs().round();
+                let exact = k.mul_add(unit, -a.abs()) == 0.0;
+                (exact && k < 2f64.powi(53) && k >= 1.0).then_some(k)
             })
             .collect();
         if let Some(scaled) = scaled {
             let g = scaled.iter().fold(0.0, |g, &v| gcd(v, g));
             if g > 0.0 {
-                return Some(g / scale);
+                return Some(g * unit);
             }
         }
     }
@@ -626,6 +633,34 @@ mod tests {
             run(&p, &mut lower, &mut upper).is_err(),
             "{lower:?} {upper:?}"
         );
+    }
+
+    #[test]
+    fn an_integral_row_in_units_that_are_no_power_of_two_is_seen_as_one() {
+        // a x - a y = a / 2 with x, y >= 0 integers is x - y = 0.5: infeasible by parity, with
+        // the relaxation unbounded (found by a cross-check: branch and bound ran 1.3 million
+        // nodes to its time limit, SCIP and CPLEX answered at once). With this `a`, times the
+        // reciprocal of its power-of-two-scaled self it is not 1 in floating point.
+        let a = 0.07286254825833009;
+        let mut m = Model::new();
+        let x = m.add_integer("x", 0.0, 1e15).unwrap();
+        let y = m.add_integer("y", 0.0, 1e15).unwrap();
+        m.add((a * x - a * y).eq_to(0.036431274129165046)).unwrap();
+        m.maximize(1.0 * x);
+        let p = m.compile().unwrap();
+        let mut lower = vec![0.0; 2];
+        let mut upper = vec![1e15; 2];
+        assert!(run(&p, &mut lower, &mut upper).is_err());
+        // a x - 2a y = a (x - 2 y = 1) has integer points: no contradiction.
+        let mut m = Model::new();
+        let x = m.add_integer("x", 0.0, 1e15).unwrap();
+        let y = m.add_integer("y", 0.0, 1e15).unwrap();
+        m.add((a * x - (2.0 * a) * y).eq_to(a)).unwrap();
+        m.maximize(1.0 * x);
+        let p = m.compile().unwrap();
+        let mut lower = vec![0.0; 2];
+        let mut upper = vec![1e15; 2];
+        assert!(run(&p, &mut lower, &mut upper).is_ok());
     }
 
     #[test]
