@@ -516,3 +516,55 @@ fn an_equality_knapsack_over_integers_is_decided() {
     let got = sol.objective.unwrap();
     assert!((got - want).abs() <= 1e-6 * want, "{got} against {want}");
 }
+
+/// Found by a cross-check against SCIP and CPLEX on generated small nonlinear integer
+/// programs (a Pajarito/nvs style test): integers `x0`, `x1` free, `x2 >= 0`, maximise
+/// `4 x0 - 3 x1 - 0.5 x2` over two rotated cones,
+/// `2 (x2)(0.5) >= (0.755 - 3 x0 + 2 x1)^2 + (0.047 + x0 - 3 x1)^2 + (0.462 + x0 - 2 x1)^2` and
+/// `2 (2 x2)(1) >= (1.51 - 6 x0 + 4 x1)^2 + (0.924 + 2 x0 - 4 x1)^2`, and `x0 + x1 + 17 >= 0`.
+/// Branch and bound said `optimal` -0.1368071 against their -0.1368390: its fixed solve kept
+/// the best of its attempts' points, and a reduced-accuracy attempt's point, 8e-7 outside the
+/// first cone (within the point check), was better than any feasible one.
+const ROTATED_CONES: &str =
+    "VER\n3\nOBJSENSE\nMAX\nVAR\n3 3\nF 1\nF 1\nL+ 1\nINT\n2\n0\n1\nCON\n12 5\nQR 5\nQ 1\n\
+Q 1\nQR 4\nQ 1\nOBJACOORD\n3\n0 4.0\n1 -3.0\n2 -0.5\nACOORD\n15\n0 2 1.0\n2 0 -3.0\n\
+2 1 2.0\n3 0 1.0\n3 1 -3.0\n4 0 1.0\n4 1 -2.0\n5 0 1.0\n5 1 1.0\n7 2 2.0\n9 0 -6.0\n\
+9 1 4.0\n10 0 2.0\n10 1 -4.0\n1 0 0.0\nBCOORD\n10\n1 0.5\n2 0.755\n3 0.047\n4 0.462\n\
+5 17.0\n6 3.0\n8 1.0\n9 1.51\n10 0.924\n11 3.0\n";
+
+#[test]
+fn a_reduced_accuracy_point_does_not_beat_the_optimum() {
+    // By enumeration: for each integer (x0, x1) the best x2 is the larger of the two cones'
+    // least values (x2 >= S1 / (2 * 0.5), x2 >= S2 / (2 * 2)), and at least 0.
+    let mut want = f64::NEG_INFINITY;
+    for x0 in -40..=40 {
+        for x1 in -40..=40 {
+            let (a, b) = (f64::from(x0), f64::from(x1));
+            if a + b + 17.0 < 0.0 {
+                continue;
+            }
+            let s1 = (0.755 - 3.0 * a + 2.0 * b).powi(2)
+                + (0.047 + a - 3.0 * b).powi(2)
+                + (0.462 + a - 2.0 * b).powi(2);
+            let s2 = (1.51 - 6.0 * a + 4.0 * b).powi(2) + (0.924 + 2.0 * a - 4.0 * b).powi(2);
+            let x2 = (s1 / 1.0).max(s2 / 4.0).max(0.0);
+            want = want.max(4.0 * a - 3.0 * b - 0.5 * x2);
+        }
+    }
+    let p = read(ROTATED_CONES);
+    let sol = BranchAndBound::new()
+        .solve(
+            &p,
+            &SolveOptions {
+                rel_gap: 1e-6,
+                ..SolveOptions::default()
+            },
+        )
+        .unwrap();
+    assert_eq!(sol.status, Status::Optimal, "{sol:?}");
+    let got = sol.objective.unwrap();
+    assert!(
+        (got - want).abs() <= 1e-6 * want.abs().max(1.0),
+        "{got} against {want}"
+    );
+}

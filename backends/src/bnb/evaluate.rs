@@ -211,6 +211,13 @@ fn settles(candidate: &Candidate, bound: f64, ctx: &Context<'_>) -> bool {
             + gap::allowed_gap(candidate.value, options)
 }
 
+/// The point check's tolerance for points that no full-accuracy solve vouches for (repaired
+/// points, reduced-accuracy solves): the relaxation's own accuracy, `10 * feas_tol`, at most
+/// [`FEASIBILITY_TOL`].
+fn inexact_tol(ctx: &Context<'_>) -> f64 {
+    (10.0 * ctx.options.feas_tol).min(FEASIBILITY_TOL)
+}
+
 /// One relaxation session with its scratch vectors (one per thread).
 pub(crate) struct Worker<S> {
     session: S,
@@ -445,12 +452,13 @@ impl<S: RelaxationSession> Worker<S> {
 
     /// Solve the relaxation at bounds `lower`/`upper` (when `fixed` is false) or with every
     /// integer at `self.fixed`, checked, and retried while the result is unsettled. For a fixed
-    /// solve, `accept` says whether a point is good enough to stop (its candidate passes).
+    /// solve, `accept` says whether a point is good enough to stop (its candidate passes); it
+    /// is told whether the attempt's point is a full-accuracy one (`exact`).
     fn relax(
         &mut self,
         ctx: &Context<'_>,
         fixed: bool,
-        accept: &mut dyn FnMut(&mut Self) -> bool,
+        accept: &mut dyn FnMut(&mut Self, bool) -> bool,
     ) -> Relaxed {
         let solve = |w: &mut Self, attempt: Option<usize>| -> Option<NodeRelaxation> {
             let (lo, up) = if fixed {
@@ -492,7 +500,8 @@ impl<S: RelaxationSession> Worker<S> {
                 continue;
             }
             let is_point = matches!(verdict, Relaxed::Point { .. });
-            let good = is_point && accept(self);
+            let exact = matches!(verdict, Relaxed::Point { exact: true, .. });
+            let good = is_point && accept(self, exact);
             let adopt = match (&best, &verdict) {
                 (Relaxed::Failed, _) => true,
                 (Relaxed::Point { .. }, Relaxed::Point { exact: true, .. }) => good,
@@ -525,27 +534,47 @@ impl<S: RelaxationSession> Worker<S> {
         best
     }
 
-    /// The candidate at the relaxed point with integer `k` at `self.fixed[k]`, checked.
-    fn fixed_candidate(&mut self, ctx: &Context<'_>) -> Option<Candidate> {
+    /// The candidate at the relaxed point with integer `k` at `self.fixed[k]`, checked within
+    /// `tol`.
+    fn fixed_candidate(&mut self, ctx: &Context<'_>, tol: f64) -> Option<Candidate> {
         self.point.copy_from_slice(&self.relaxed_x);
         for (k, row) in ctx.prep.rows.iter().enumerate() {
             self.point[row.column] = self.fixed[k];
         }
-        Candidate::checked(ctx.original, self.point.clone(), FEASIBILITY_TOL)
+        Candidate::checked(ctx.original, self.point.clone(), tol)
     }
 
     /// Solve with every integer fixed at `self.fixed`: the candidate, when feasible and its
     /// point passes the check (polished by the retries when it does not at first).
+    ///
+    /// A point of a reduced-accuracy solve may lie just outside a cone, by less than the
+    /// point check forgives, at an objective better than any feasible point's: taking the
+    /// best of the attempts by objective would prefer it to the polished point of a later
+    /// attempt (a cross-check against SCIP and CPLEX found `optimal` 3e-5 beyond their
+    /// optimum that way). So such a point is checked at the relaxation's own accuracy
+    /// ([`inexact_tol`]), and a full-accuracy attempt's candidate replaces it.
     pub fn fix_solve(&mut self, ctx: &Context<'_>) -> Option<Candidate> {
-        let mut found: Option<Candidate> = None;
-        let r = self.relax(ctx, true, &mut |w| {
-            let c = w.fixed_candidate(ctx);
+        let mut found: Option<(Candidate, bool)> = None;
+        let strict = inexact_tol(ctx);
+        let r = self.relax(ctx, true, &mut |w, exact| {
+            let c = w.fixed_candidate(ctx, if exact { FEASIBILITY_TOL } else { strict });
             let ok = c.is_some();
             // Every attempt's point that passes is a candidate: keep the best, not the last
-            // (a later attempt runs only because the earlier bound was not proven).
-            found = Candidate::better(found.take(), c);
+            // (a later attempt runs only because the earlier bound was not proven), a
+            // full-accuracy one before any other.
+            if let Some(c) = c {
+                found = match found.take() {
+                    None => Some((c, exact)),
+                    Some((old, old_exact)) if old_exact == exact => {
+                        Candidate::better(Some(old), Some(c)).map(|b| (b, exact))
+                    }
+                    Some((old, true)) => Some((old, true)),
+                    Some((_, false)) => Some((c, true)),
+                };
+            }
             ok
         });
+        let found = found.map(|(c, _)| c);
         if found.is_none() && matches!(r, Relaxed::Point { .. }) {
             self.rejected += 1;
         }
@@ -641,7 +670,7 @@ impl<S: RelaxationSession> Worker<S> {
                     self.session
                         .set_cutoff(inc + CUTOFF_MARGIN * inc.abs().max(1.0));
                 }
-                let relaxed = self.relax(ctx, false, &mut |_| true);
+                let relaxed = self.relax(ctx, false, &mut |_, _| true);
                 self.session.set_cutoff(f64::INFINITY);
                 relaxed
             }
@@ -668,8 +697,8 @@ impl<S: RelaxationSession> Worker<S> {
             Relaxed::Ray(_) | Relaxed::Failed => Outcome::Failed {
                 children: ctx.branching.branch_blind(node, &self.lower, &self.upper),
             },
-            Relaxed::Point { bound, .. } => {
-                let evaluation = self.after_solve(node, ctx, bound, round);
+            Relaxed::Point { bound, exact } => {
+                let evaluation = self.after_solve(node, ctx, bound, exact, round);
                 // `after_solve` puts the node's point back after its fixed solves.
                 self.solved_point = true;
                 return evaluation;
@@ -702,8 +731,7 @@ impl<S: RelaxationSession> Worker<S> {
         }
         ctx.branching
             .move_hull_copies(&self.repairs, &mut self.point);
-        let tol = (10.0 * ctx.options.feas_tol).min(FEASIBILITY_TOL);
-        Candidate::checked(ctx.original, self.point.clone(), tol)
+        Candidate::checked(ctx.original, self.point.clone(), inexact_tol(ctx))
     }
 
     fn after_solve(
@@ -711,6 +739,7 @@ impl<S: RelaxationSession> Worker<S> {
         node: &Node,
         ctx: &Context<'_>,
         bound: f64,
+        exact: bool,
         round: bool,
     ) -> Evaluation {
         for (k, row) in ctx.prep.rows.iter().enumerate() {
@@ -793,8 +822,16 @@ impl<S: RelaxationSession> Worker<S> {
         let all_fixed = !(0..self.xint.len()).any(free);
         let candidate = if all_fixed {
             self.fixed.copy_from_slice(&self.lower);
-            // The node's own point, polished by the fixed solve's retries when it fails.
-            self.fixed_candidate(ctx).or_else(|| self.fix_solve(ctx))
+            // The node's own point, polished by the fixed solve's retries when it fails (or
+            // when it is a reduced-accuracy point that fails the stricter check; see
+            // `fix_solve`).
+            let tol = if exact {
+                FEASIBILITY_TOL
+            } else {
+                inexact_tol(ctx)
+            };
+            self.fixed_candidate(ctx, tol)
+                .or_else(|| self.fix_solve(ctx))
         } else {
             for k in 0..self.xint.len() {
                 self.fixed[k] = self.xint[k].round().clamp(self.lower[k], self.upper[k]);
@@ -1029,7 +1066,7 @@ impl<S: RelaxationSession> Worker<S> {
         // The box the certificates are checked on is the child's.
         self.col_lower[j] = saved.2.max(lo);
         self.col_upper[j] = saved.3.min(up);
-        let r = self.relax(ctx, false, &mut |_| true);
+        let r = self.relax(ctx, false, &mut |_, _| true);
         self.lower[k] = saved.0;
         self.upper[k] = saved.1;
         self.col_lower[j] = saved.2;
