@@ -70,7 +70,13 @@ def cone_violation(name, v):
     if name == "Q":
         return max(0.0, math.sqrt(sum(x * x for x in v[1:])) - v[0])
     if name == "QR":
-        return max(0.0, -v[0], -v[1], sum(x * x for x in v[2:]) - 2.0 * v[0] * v[1])
+        # 2 v0 v1 >= |v_2..|^2, v0, v1 >= 0 is the second-order cone of
+        # ((v0 + v1) / sqrt 2, (v0 - v1) / sqrt 2, v_2..): measured as that cone's violation,
+        # in the block's own units (the quadratic form's excess is in squared units, and
+        # flags accurate points of large blocks).
+        h = math.sqrt(0.5)
+        head, diff = h * (v[0] + v[1]), h * (v[0] - v[1])
+        return max(0.0, math.sqrt(diff * diff + sum(x * x for x in v[2:])) - head)
     raise ValueError(f"cone {name}")
 
 
