@@ -254,7 +254,9 @@ fn magnitude(program: &ConeProgram, bounds: &VariableBox<'_>) -> f64 {
 
 /// True when `z` (projected onto `K*` here) proves that no point of `bounds`, its unbounded
 /// sides cut at [`CERTIFICATE_RADIUS`] times the program's magnitude, satisfies
-/// `Ax + s = b, s in K`: `b'z < min (A'z)'x` over that box, with the rounding margin.
+/// `Ax + s = b, s in K`: `b'z < min (A'z)'x` over that box, with the rounding margin. When `z`
+/// fails, it is tried once more with every entry below [`RAY_NOISE`] of its largest set to 0
+/// (an interior-point certificate's round-off), under the same check.
 ///
 /// ```
 /// use riskcone_backends::certificate::{certifies_infeasible, VariableBox};
@@ -282,21 +284,27 @@ pub fn certifies_infeasible(program: &ConeProgram, z: &[f64], bounds: &VariableB
     // `K*`, round-off where the exact certificate has 0; beside a side of the box that is
     // only capped at the radius, such an entry alone can outweigh the proof. Any point of
     // `K*` is a candidate, so the same check is tried on `z` with those entries at 0.
-    let largest = z
+    without_noise(z).is_some_and(|cleaned| farkas_holds(program, &cleaned, bounds))
+}
+
+/// `v` with every entry at most [`RAY_NOISE`] of its largest (finite) magnitude set to 0;
+/// `None` when that changes nothing.
+fn without_noise(v: &[f64]) -> Option<Vec<f64>> {
+    let largest = v
         .iter()
-        .filter(|v| v.is_finite())
-        .fold(0.0f64, |m, v| m.max(v.abs()));
-    let cleaned: Vec<f64> = z
+        .filter(|x| x.is_finite())
+        .fold(0.0f64, |m, x| m.max(x.abs()));
+    let cleaned: Vec<f64> = v
         .iter()
-        .map(|&v| {
-            if v.abs() <= RAY_NOISE * largest {
+        .map(|&x| {
+            if x.abs() <= RAY_NOISE * largest {
                 0.0
             } else {
-                v
+                x
             }
         })
         .collect();
-    cleaned != z && farkas_holds(program, &cleaned, bounds)
+    (cleaned != v).then_some(cleaned)
 }
 
 /// [`certifies_infeasible`]'s check of one candidate `z` (of the right length).
@@ -351,20 +359,7 @@ pub fn improving_ray(
     bounds: &VariableBox<'_>,
 ) -> Option<Vec<f64>> {
     checked_ray(program, d, integers, bounds).or_else(|| {
-        let largest = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let cleaned: Vec<f64> = d
-            .iter()
-            .map(|&v| {
-                if v.abs() <= RAY_NOISE * largest {
-                    0.0
-                } else {
-                    v
-                }
-            })
-            .collect();
-        (cleaned != d)
-            .then(|| checked_ray(program, &cleaned, integers, bounds))
-            .flatten()
+        without_noise(d).and_then(|cleaned| checked_ray(program, &cleaned, integers, bounds))
     })
 }
 

@@ -245,6 +245,13 @@ pub(crate) struct Worker<S> {
     point: Vec<f64>,
     /// The node's relaxed point, kept while strong branching solves its children.
     node_x: Vec<f64>,
+    /// Whether `relaxed_x` is the point of a solve that ended `Solved`, at full accuracy. A
+    /// settled bound (`Relaxed::Point::exact`) does not vouch for its point: a
+    /// reduced-accuracy point just outside a cone has an objective below its certified bound,
+    /// which passes that test trivially.
+    relaxed_vouched: bool,
+    /// `relaxed_vouched` of the node's point, kept with `node_x`.
+    node_vouched: bool,
     /// Interior-point iterations spent by this worker.
     pub iterations: u64,
     /// Relaxation solves (retries included) of this worker.
@@ -288,6 +295,8 @@ impl<S: RelaxationSession> Worker<S> {
             fixed: vec![0.0; count],
             point: vec![0.0; n],
             node_x: vec![0.0; n],
+            relaxed_vouched: false,
+            node_vouched: false,
             iterations: 0,
             relaxations: 0,
             cutoff_hits: 0,
@@ -453,7 +462,8 @@ impl<S: RelaxationSession> Worker<S> {
     /// Solve the relaxation at bounds `lower`/`upper` (when `fixed` is false) or with every
     /// integer at `self.fixed`, checked, and retried while the result is unsettled. For a fixed
     /// solve, `accept` says whether a point is good enough to stop (its candidate passes); it
-    /// is told whether the attempt's point is a full-accuracy one (`exact`).
+    /// is told whether the attempt's solve ended `Solved` (the point is vouched for). The
+    /// adopted point's flag is left in `relaxed_vouched`.
     fn relax(
         &mut self,
         ctx: &Context<'_>,
@@ -472,7 +482,7 @@ impl<S: RelaxationSession> Worker<S> {
             }
         };
         let mut best = Relaxed::Failed;
-        let mut best_x: Option<Vec<f64>> = None;
+        let mut best_x: Option<(Vec<f64>, bool)> = None;
         let mut attempt = None;
         let mut missed = false;
         self.stopped_at_cutoff = false;
@@ -490,7 +500,7 @@ impl<S: RelaxationSession> Worker<S> {
                         self.cutoff_hits += 1;
                         self.stopped_at_cutoff = true;
                         best = verdict;
-                        best_x = Some(self.relaxed_x.clone());
+                        best_x = Some((self.relaxed_x.clone(), false));
                         break;
                     }
                 }
@@ -500,8 +510,8 @@ impl<S: RelaxationSession> Worker<S> {
                 continue;
             }
             let is_point = matches!(verdict, Relaxed::Point { .. });
-            let exact = matches!(verdict, Relaxed::Point { exact: true, .. });
-            let good = is_point && accept(self, exact);
+            let vouched = r.status == RelaxStatus::Solved;
+            let good = is_point && accept(self, vouched);
             let adopt = match (&best, &verdict) {
                 (Relaxed::Failed, _) => true,
                 (Relaxed::Point { .. }, Relaxed::Point { exact: true, .. }) => good,
@@ -517,7 +527,7 @@ impl<S: RelaxationSession> Worker<S> {
             };
             if adopt {
                 best = verdict;
-                best_x = is_point.then(|| self.relaxed_x.clone());
+                best_x = is_point.then(|| (self.relaxed_x.clone(), vouched));
             }
             let settled = !best.unsettled() && (!fixed || !is_point || good);
             if settled || matches!(best, Relaxed::TimeLimit) {
@@ -528,8 +538,9 @@ impl<S: RelaxationSession> Worker<S> {
         if best == Relaxed::Failed {
             self.failures += 1;
         }
-        if let Some(x) = best_x {
+        if let Some((x, vouched)) = best_x {
             self.relaxed_x = x;
+            self.relaxed_vouched = vouched;
         }
         best
     }
@@ -556,17 +567,17 @@ impl<S: RelaxationSession> Worker<S> {
     pub fn fix_solve(&mut self, ctx: &Context<'_>) -> Option<Candidate> {
         let mut found: Option<(Candidate, bool)> = None;
         let strict = inexact_tol(ctx);
-        let r = self.relax(ctx, true, &mut |w, exact| {
-            let c = w.fixed_candidate(ctx, if exact { FEASIBILITY_TOL } else { strict });
+        let r = self.relax(ctx, true, &mut |w, vouched| {
+            let c = w.fixed_candidate(ctx, if vouched { FEASIBILITY_TOL } else { strict });
             let ok = c.is_some();
             // Every attempt's point that passes is a candidate: keep the best, not the last
             // (a later attempt runs only because the earlier bound was not proven), a
             // full-accuracy one before any other.
             if let Some(c) = c {
                 found = match found.take() {
-                    None => Some((c, exact)),
-                    Some((old, old_exact)) if old_exact == exact => {
-                        Candidate::better(Some(old), Some(c)).map(|b| (b, exact))
+                    None => Some((c, vouched)),
+                    Some((old, old_vouched)) if old_vouched == vouched => {
+                        Candidate::better(Some(old), Some(c)).map(|b| (b, vouched))
                     }
                     Some((old, true)) => Some((old, true)),
                     Some((_, false)) => Some((c, true)),
@@ -660,6 +671,7 @@ impl<S: RelaxationSession> Worker<S> {
             // the same result, evaluated as if solved now.
             Some(known) => {
                 self.relaxed_x.copy_from_slice(&known.x);
+                self.relaxed_vouched = known.vouched;
                 Relaxed::Point {
                     bound: known.bound,
                     exact: known.exact,
@@ -697,8 +709,9 @@ impl<S: RelaxationSession> Worker<S> {
             Relaxed::Ray(_) | Relaxed::Failed => Outcome::Failed {
                 children: ctx.branching.branch_blind(node, &self.lower, &self.upper),
             },
-            Relaxed::Point { bound, exact } => {
-                let evaluation = self.after_solve(node, ctx, bound, exact, round);
+            Relaxed::Point { bound, .. } => {
+                let vouched = self.relaxed_vouched;
+                let evaluation = self.after_solve(node, ctx, bound, vouched, round);
                 // `after_solve` puts the node's point back after its fixed solves.
                 self.solved_point = true;
                 return evaluation;
@@ -739,7 +752,7 @@ impl<S: RelaxationSession> Worker<S> {
         node: &Node,
         ctx: &Context<'_>,
         bound: f64,
-        exact: bool,
+        vouched: bool,
         round: bool,
     ) -> Evaluation {
         for (k, row) in ctx.prep.rows.iter().enumerate() {
@@ -825,7 +838,7 @@ impl<S: RelaxationSession> Worker<S> {
             // The node's own point, polished by the fixed solve's retries when it fails (or
             // when it is a reduced-accuracy point that fails the stricter check; see
             // `fix_solve`).
-            let tol = if exact {
+            let tol = if vouched {
                 FEASIBILITY_TOL
             } else {
                 inexact_tol(ctx)
@@ -931,6 +944,7 @@ impl<S: RelaxationSession> Worker<S> {
         let mut tried = 0;
         if bound.is_finite() {
             self.node_x.copy_from_slice(&self.relaxed_x);
+            self.node_vouched = self.relaxed_vouched;
             for &(k, _) in scored.iter().filter(|&&(k, _)| !pc.reliable(k)) {
                 if tried == STRONG_CANDIDATES || stale == STRONG_LOOKAHEAD {
                     break;
@@ -968,14 +982,17 @@ impl<S: RelaxationSession> Worker<S> {
                 match (down, upside) {
                     (Probe::Infeasible, Probe::Infeasible) => {
                         self.relaxed_x.copy_from_slice(&self.node_x);
+                        self.relaxed_vouched = self.node_vouched;
                         return None;
                     }
                     (Probe::Infeasible, other) => {
                         self.relaxed_x.copy_from_slice(&self.node_x);
+                        self.relaxed_vouched = self.node_vouched;
                         return Some(vec![single(other, up_known, s + 1.0, up)]);
                     }
                     (other, Probe::Infeasible) => {
                         self.relaxed_x.copy_from_slice(&self.node_x);
+                        self.relaxed_vouched = self.node_vouched;
                         return Some(vec![single(other, down_known, lo, s)]);
                     }
                     (Probe::Bound(d), Probe::Bound(u)) => {
@@ -1007,6 +1024,7 @@ impl<S: RelaxationSession> Worker<S> {
                 }
             }
             self.relaxed_x.copy_from_slice(&self.node_x);
+            self.relaxed_vouched = self.node_vouched;
         }
         let (k, _, probed) = best.unwrap_or((scored[0].0, scored[0].1, None));
         let v = self.xint[k];
@@ -1078,6 +1096,7 @@ impl<S: RelaxationSession> Worker<S> {
                 Some(KnownRelaxation {
                     bound,
                     exact,
+                    vouched: self.relaxed_vouched,
                     x: self.relaxed_x.clone(),
                 }),
             ),

@@ -49,8 +49,10 @@ pub(crate) struct KnownRelaxation {
     /// The relaxation's checked lower bound (minimisation sense; the solver's at full
     /// accuracy, the certified dual bound otherwise).
     pub bound: f64,
-    /// Whether the solve reached full accuracy.
+    /// Whether the bound is settled (`Relaxed::Point::exact`).
     pub exact: bool,
+    /// Whether the point is a full-accuracy solve's (see `Worker::relaxed_vouched`).
+    pub vouched: bool,
     /// Its primal point, one value per column of the prepared program.
     pub x: Vec<f64>,
 }

@@ -370,9 +370,9 @@ impl Propagator {
                 self.tighten(r, -1.0, -lo, lower, upper, &mut trail)?;
             }
             // A row is not woken by its own tightenings, which its sides already account for,
-            // except where an integer's bound was rounded: the rounded bound raises the row's
-            // least activity beyond what the other entries were tightened against (an
-            // equality with integer columns can become infeasible by that alone).
+            // except where it moved an integer's bound: that bound is rounded, which can raise
+            // the row's least activity beyond what its other entries were tightened against
+            // (an equality over integers can become infeasible by that alone).
             let rounded = trail.wake.iter().any(|&j| self.integer[j]);
             for &j in &trail.wake {
                 for &q in &self.col_rows[j] {
