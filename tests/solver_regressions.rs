@@ -502,10 +502,16 @@ fn an_equality_knapsack_over_integers_is_decided() {
         }
     }
     let want = 66.7 * best / 177.0;
-    let p = read(EQUALITY_KNAPSACK);
+    let got = bnb_optimum(EQUALITY_KNAPSACK);
+    assert!((got - want).abs() <= 1e-6 * want, "{got} against {want}");
+}
+
+/// Branch and bound on the CBF `text` to relative gap 1e-6: its objective, which must be
+/// `optimal`.
+fn bnb_optimum(text: &str) -> f64 {
     let sol = BranchAndBound::new()
         .solve(
-            &p,
+            &read(text),
             &SolveOptions {
                 rel_gap: 1e-6,
                 ..SolveOptions::default()
@@ -513,8 +519,7 @@ fn an_equality_knapsack_over_integers_is_decided() {
         )
         .unwrap();
     assert_eq!(sol.status, Status::Optimal, "{sol:?}");
-    let got = sol.objective.unwrap();
-    assert!((got - want).abs() <= 1e-6 * want, "{got} against {want}");
+    sol.objective.unwrap()
 }
 
 /// Found by a cross-check against SCIP and CPLEX on generated small nonlinear integer
@@ -551,18 +556,7 @@ fn a_reduced_accuracy_point_does_not_beat_the_optimum() {
             want = want.max(4.0 * a - 3.0 * b - 0.5 * x2);
         }
     }
-    let p = read(ROTATED_CONES);
-    let sol = BranchAndBound::new()
-        .solve(
-            &p,
-            &SolveOptions {
-                rel_gap: 1e-6,
-                ..SolveOptions::default()
-            },
-        )
-        .unwrap();
-    assert_eq!(sol.status, Status::Optimal, "{sol:?}");
-    let got = sol.objective.unwrap();
+    let got = bnb_optimum(ROTATED_CONES);
     assert!(
         (got - want).abs() <= 1e-6 * want.abs().max(1.0),
         "{got} against {want}"
