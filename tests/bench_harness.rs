@@ -326,18 +326,11 @@ fn compare_script_skips_cplex_beyond_the_community_edition() {
     let sum = v.iter().fold(AffExpr::from(0.0), |acc, x| acc + *x);
     m.minimize(sum);
     let file = write_temp("big.cbf", &m.compile().unwrap());
-    let out = Command::new("python3")
-        .arg(root().join("benches/compare_solvers.py"))
-        .arg(&file)
-        .args(["--solvers", "cplex", "--repeat", "1", "--json"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = compare_script_output(
+        std::slice::from_ref(&file),
+        &["--solvers", "cplex", "--repeat", "1", "--json"],
     );
-    let others = parse_compare_json(&String::from_utf8_lossy(&out.stdout)).unwrap();
+    let others = parse_compare_json(&out).unwrap();
     assert!(others[0].cplex.objective.is_none());
     assert!(
         others[0]
@@ -379,13 +372,13 @@ fn compare_script_agrees_with_the_planners_optimum() {
     std::fs::remove_file(file).ok();
 }
 
-/// `compare_solvers.py --root --json` on `files`: per file, the SCIP and CPLEX root bounds
-/// and the notes.
-fn root_bounds(files: &[PathBuf]) -> Vec<(Option<f64>, Option<f64>, Vec<String>)> {
+/// The standard output of `benches/compare_solvers.py` on `files` with `args`, which must
+/// succeed.
+fn compare_script_output(files: &[PathBuf], args: &[&str]) -> String {
     let out = Command::new("python3")
         .arg(root().join("benches/compare_solvers.py"))
         .args(files)
-        .args(["--root", "--json"])
+        .args(args)
         .output()
         .unwrap();
     assert!(
@@ -393,7 +386,14 @@ fn root_bounds(files: &[PathBuf]) -> Vec<(Option<f64>, Option<f64>, Vec<String>)
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// `compare_solvers.py --root --json` on `files`: per file, the SCIP and CPLEX root bounds
+/// and the notes.
+fn root_bounds(files: &[PathBuf]) -> Vec<(Option<f64>, Option<f64>, Vec<String>)> {
+    let out = compare_script_output(files, &["--root", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     v.as_array()
         .unwrap()
         .iter()
